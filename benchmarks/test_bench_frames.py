@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from neuromap.events import EVENT_DTYPE
-from neuromap.frames import bin_events, bin_events_numpy, iter_frame_blocks
+from neuromap.frames.binning import bin_events, bin_events_numpy, iter_frame_blocks
 from neuromap.pooling import andpool, andpool_numpy
 
 N_EVENTS = 20_000_000

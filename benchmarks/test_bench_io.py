@@ -2,14 +2,14 @@
 
 **Read speed.** One recording, 2 M events on the CeleX-5's 1280x800 over 20 s (sorted uniform
 random timestamps, uniform coordinates), written once in every format; each file is then read
-end to end with ``neuromap.io.iter_chunks`` (1 M-event chunks: decode, validation, re-batching;
+end to end with ``neuromap.events.io.iter_chunks`` (1 M-event chunks: decode, validation, re-batching;
 AEDAT4/DAT/RAW through the sandboxed decoder process). Medians of 5 rounds, all in one run, printed
 as ``[io] ...`` lines in M events/s, with the file size and, where a library reads the same file
 in process, that library's own speed (so the cost of neuromap's sandbox and checks is visible).
 
 **Bounded memory.** A 4 GB HDF5 recording (``events/{t,x,y,p}``, 13 bytes per event: 320 M events,
-320 s at 1 M events/s) is written chunk by chunk with ``neuromap.io.write_chunks``, then streamed in
-a fresh process through ``iter_chunks`` and the streaming framer (``neuromap.frames.
+320 s at 1 M events/s) is written chunk by chunk with ``neuromap.events.io.write_chunks``, then streamed in
+a fresh process through ``iter_chunks`` and the streaming framer (``neuromap.frames.binning.
 iter_frame_blocks``: 40 ms frames of the 600x600 region, Andpooled 10x10 to 60x60, as the SNN gets
 them); that process reports its peak resident memory (``resource.getrusage(RUSAGE_SELF).ru_maxrss``)
 plus the peaks (``VmHWM``) of its decoder processes (HDF5 is decoded in a sandboxed child), and
@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from neuromap import io
+from neuromap.events import io
 from neuromap.events import EVENT_DTYPE, Recording
 
 N_EVENTS = 2_000_000
@@ -158,8 +158,8 @@ def _library_speed(ext: str, p: Path):
 # ------------------------------------------------------------------------- bounded memory
 STREAM_SCRIPT = r"""
 import json, resource, sys, time
-from neuromap import io
-from neuromap.frames import iter_frame_blocks
+from neuromap.events import io
+from neuromap.frames.binning import iter_frame_blocks
 path = sys.argv[1]
 t0 = time.perf_counter()
 s = io.open_stream(path, chunk_events=1_000_000)
@@ -174,7 +174,7 @@ for start, block in iter_frame_blocks(chunks(), s.sensor_size, 40_000, (340, 100
     frames += block.shape[0]
     lit += int(block.sum())
 seconds = time.perf_counter() - t0
-from neuromap.io import _sandbox
+from neuromap.events.io import _sandbox
 def hwm(pid):   # peak resident set of a live process, MiB
     with open(f"/proc/{pid}/status") as f:
         return next(int(l.split()[1]) for l in f if l.startswith("VmHWM")) / 1024

@@ -31,8 +31,8 @@ pytest.importorskip("lava")
 
 from neuromap.config import load_model  # noqa: E402
 from neuromap.pooling import andpool  # noqa: E402
-from neuromap.snn import lava_backend as lb  # noqa: E402
-from neuromap.snn import lava_fixed_backend as lf  # noqa: E402
+from neuromap.snn import lava_float as lb  # noqa: E402
+from neuromap.snn import lava_fixed as lf  # noqa: E402
 from neuromap.snn import reference as ref  # noqa: E402
 
 ROUNDS = int(os.environ.get("NEUROMAP_BENCH_ROUNDS", "3"))

@@ -18,7 +18,7 @@ import time
 
 import pytest
 
-from neuromap.synth import recut, synthesize
+from neuromap.events.synth import recut, synthesize
 
 ROUNDS = int(os.environ.get("NEUROMAP_BENCH_ROUNDS", "3"))
 

@@ -10,9 +10,9 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 @pytest.fixture(scope="session")
 def demo_recordings(tmp_path_factory):
     """{'train': path, 'tripod': path}: a default training recording and its re-cut tripod."""
-    from neuromap.io import write_recording
-    from neuromap.synth import recut, synthesize
-    from neuromap.truth import save_truth
+    from neuromap.events.io import write_recording
+    from neuromap.events.synth import recut, synthesize
+    from neuromap.events.truth import save_truth
 
     d = tmp_path_factory.mktemp("recordings")
     rec, truth = synthesize("train", loops=1, seed=11, noise_hz=0.5)

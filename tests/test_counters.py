@@ -5,7 +5,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from neuromap.counters import collect, input_spikes, training_dir_of
+from neuromap.energy.counters import collect, input_spikes, training_dir_of
 from neuromap.errors import UserError
 from nm_testdata import write_run
 

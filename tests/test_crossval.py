@@ -4,15 +4,15 @@ import json
 import numpy as np
 import pytest
 
-from neuromap import crossval
+from neuromap.crossval import compare as crossval
 from neuromap.cli import main
 from neuromap.config import load_model
 from neuromap.errors import UserError
 from neuromap.events import Recording, make_events
-from neuromap.io import write_recording
+from neuromap.events.io import write_recording
 from neuromap.snn import get_backend
 from neuromap.snn.reference import SnnRun
-from neuromap.truth import GroundTruth, save_truth
+from neuromap.events.truth import GroundTruth, save_truth
 
 
 # ---------------------------------------------------------------------------------------------

@@ -7,8 +7,8 @@ import pandas as pd
 import pytest
 
 from neuromap.cli import main
-from neuromap.counters import collect
-from neuromap.energy import (SHIPPED, account, andpool_range_table, breakdown_table, energy_report_tables,
+from neuromap.energy.counters import collect
+from neuromap.energy.account import (SHIPPED, account, andpool_range_table, breakdown_table, energy_report_tables,
                              judge_claims, load_profile, plot_andpool_range, plot_breakdown,
                              plot_energy_vs_noise, profile_totals_table)
 from neuromap.errors import UserError

@@ -1,4 +1,4 @@
-"""neuromap.frames: bin_events and the streaming framer against the definition, written out as a
+"""neuromap.frames.binning: bin_events and the streaming framer against the definition, written out as a
 plain Python loop over events (frame k = floor(t / window), crop to the ROI, polarities merged)."""
 from __future__ import annotations
 
@@ -7,10 +7,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import neuromap.frames as frames
+import neuromap.frames.binning as frames
 from neuromap.errors import UserError
 from neuromap.events import EVENT_DTYPE
-from neuromap.frames import FrameStream, bin_events, bin_events_numpy, iter_frame_blocks, iter_frames, n_frames
+from neuromap.frames.binning import FrameStream, bin_events, bin_events_numpy, iter_frame_blocks, iter_frames, n_frames
 from neuromap.pooling import andpool_numpy, orpool_numpy
 
 SETTINGS = dict(deadline=None, max_examples=60, suppress_health_check=[HealthCheck.too_slow])

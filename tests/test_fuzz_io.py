@@ -26,10 +26,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from neuromap import io
+from neuromap.events import io
 from neuromap.errors import UserError
 from neuromap.events import Recording, make_events
-from neuromap.io import _sandbox, hdf5
+from neuromap.events.io import _sandbox, hdf5
 
 #: Mutated inputs per reader (the issue asks for at least 10,000).
 PER_READER = 10_000

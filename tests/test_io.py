@@ -10,11 +10,11 @@ import h5py
 import numpy as np
 import pytest
 
-from neuromap import io
+from neuromap.events import io
 from neuromap.cli import main
 from neuromap.errors import UserError
 from neuromap.events import EVENT_DTYPE, Recording, make_events
-from neuromap.io import _sandbox, hdf5, prophesee
+from neuromap.events.io import _sandbox, hdf5, prophesee
 
 WRITABLE = (".npz", ".csv", ".h5", ".hdf5", ".aedat4", ".dat", ".raw")
 SENSOR = (64, 48)
@@ -652,7 +652,7 @@ def test_large_chunk_validation_same_as_small(tmp_path):
 
 
 def test_chunk_kernel_agrees_with_numpy_checks(monkeypatch):
-    from neuromap.io import _check_chunk
+    from neuromap.events.io import _check_chunk
 
     rng = np.random.default_rng(5)
     base = _events(70_000, t_max=10_000_000)

@@ -5,11 +5,12 @@ import pytest
 
 pytest.importorskip("lava")
 
-from neuromap import lava_runner, pooling  # noqa: E402
+from neuromap import pooling  # noqa: E402
+from neuromap.lava_net import runner as lava_runner  # noqa: E402
 from neuromap.config import load_model  # noqa: E402
 from neuromap.errors import UserError  # noqa: E402
 from neuromap.snn import get_backend  # noqa: E402
-from neuromap.snn import lava_backend as lb  # noqa: E402
+from neuromap.snn import lava_float as lb  # noqa: E402
 from neuromap.snn import reference as ref  # noqa: E402
 from neuromap.snn.reference import NeuronState  # noqa: E402
 
@@ -188,7 +189,7 @@ def test_recording_streamed_through_the_pipeline(cfg):
     """Events -> frames (inside the source process) -> Andpool -> SNN equals numpy preprocessing
     followed by the reference."""
     from neuromap.events import Recording, make_events
-    from neuromap.pipeline import preprocess
+    from neuromap.preprocess import preprocess
 
     rng = np.random.default_rng(11)
     T, side, x0, y0 = 40, 100, 30, 20

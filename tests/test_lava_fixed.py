@@ -1,5 +1,5 @@
 """Backend ``lava-fixed``: Lava's bit-accurate fixed-point models running the Loihi mapping, checked
-bit for bit against the integer twin in :mod:`neuromap.mapping`; learning with Lava's learning
+bit for bit against the integer twin in :mod:`neuromap.loihi.mapping`; learning with Lava's learning
 engine against Algorithm 1."""
 import json
 
@@ -8,13 +8,13 @@ import pytest
 
 pytest.importorskip("lava")
 
-from neuromap import mapping as M  # noqa: E402
+from neuromap.loihi import mapping as M  # noqa: E402
 from neuromap import pooling  # noqa: E402
 from neuromap.config import load_model  # noqa: E402
-from neuromap.lava_runner import run_supervised  # noqa: E402
+from neuromap.lava_net.runner import run_supervised  # noqa: E402
 from neuromap.snn import get_backend  # noqa: E402
-from neuromap.snn import lava_backend as lb  # noqa: E402
-from neuromap.snn import lava_fixed_backend as lf  # noqa: E402
+from neuromap.snn import lava_float as lb  # noqa: E402
+from neuromap.snn import lava_fixed as lf  # noqa: E402
 from neuromap.snn import reference as ref  # noqa: E402
 
 from nm_testdata import trained_like  # noqa: E402

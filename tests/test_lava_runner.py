@@ -15,7 +15,7 @@ import pytest
 
 pytest.importorskip("lava")
 
-from neuromap import lava_runner as LR  # noqa: E402
+from neuromap.lava_net import runner as LR  # noqa: E402
 from neuromap.errors import UserError  # noqa: E402
 
 pytestmark = pytest.mark.lava
@@ -81,9 +81,9 @@ def network(ctx, steps, pgid_file=None, **relay_kw):
     from relay_procs import Relay
 
     from neuromap.config import load_model
-    from neuromap.lava_procs.procs import FrameSource, SpikeSink
-    from neuromap.lava_procs.procs import CondLIF
-    from neuromap.snn.lava_backend import neuron_kwargs
+    from neuromap.lava_net.procs.procs import FrameSource, SpikeSink
+    from neuromap.lava_net.procs.procs import CondLIF
+    from neuromap.snn.lava_float import neuron_kwargs
 
     cfg = load_model()
     N = 100
@@ -177,7 +177,7 @@ SCRIPT = textwrap.dedent('''
     import json, sys
     sys.path.insert(0, {relay!r})
     sys.path.insert(0, {tests!r})
-    from neuromap import lava_runner as LR
+    from neuromap.lava_net import runner as LR
     from test_lava_runner import network
     try:
         LR.run_supervised(network, 200, pgid_file={pgid!r}, stall_at=5, stall_s=600, deadline_s=300)

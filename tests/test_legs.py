@@ -4,7 +4,7 @@ import pytest
 from hypothesis import given, strategies as st
 
 from neuromap.errors import UserError
-from neuromap.legs import Priors, body_history, centroid, fit_priors, leg_angles, movement_runs, wrap
+from neuromap.task.legs import Priors, body_history, centroid, fit_priors, leg_angles, movement_runs, wrap
 
 
 @given(st.floats(-50, 50, allow_nan=False))
@@ -88,7 +88,7 @@ def test_centroid_empty():
 
 
 def test_vote_labels_gives_each_movement_its_majority_leg():
-    from neuromap.legs import vote_labels
+    from neuromap.task.legs import vote_labels
 
     labels = np.array([0, 5, 5, 6, 5, 0, 0, 0, 0, 2, 2, 0], dtype=np.int8)
     assert vote_labels(labels, 2).tolist() == [0, 5, 5, 5, 5, 0, 0, 0, 0, 2, 2, 0]

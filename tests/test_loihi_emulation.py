@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from neuromap.loihi_emulation import (compare_integer_runs, effective_weights, loihi_integer_reference,
+from neuromap.loihi.emulation import (compare_integer_runs, effective_weights, loihi_integer_reference,
                                       run_loihi_emulation)
 
 

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from neuromap import mapping as M
+from neuromap.loihi import mapping as M
 from neuromap.config import load_model
 from neuromap.errors import UserError
 
@@ -114,7 +114,7 @@ def test_integer_step_on_hand_computed_values(cfg):
 
 
 def test_integer_twin_equals_the_independent_integer_reference(cfg):
-    from neuromap.loihi_emulation import loihi_integer_reference
+    from neuromap.loihi.emulation import loihi_integer_reference
 
     rng = np.random.default_rng(3)
     frames = rng.random((400, 3600)) < 0.003

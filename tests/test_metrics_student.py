@@ -1,9 +1,9 @@
 """Gait scoring rule and the student CPG."""
 import numpy as np
 
-from neuromap.metrics import score
-from neuromap.student import simulate
-from neuromap.truth import GroundTruth
+from neuromap.task.metrics import score
+from neuromap.task.student import simulate
+from neuromap.events.truth import GroundTruth
 
 DT = 0.04
 

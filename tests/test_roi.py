@@ -1,4 +1,4 @@
-"""neuromap.roi: --roi parsing and checks, and the automatic window on synthetic scenes."""
+"""neuromap.frames.roi: --roi parsing and checks, and the automatic window on synthetic scenes."""
 from __future__ import annotations
 
 import numpy as np
@@ -6,8 +6,8 @@ import pytest
 
 from neuromap.errors import UserError
 from neuromap.events import EVENT_DTYPE
-from neuromap.frames import bin_events
-from neuromap.roi import activity_map, auto_roi, check_roi, parse_roi
+from neuromap.frames.binning import bin_events
+from neuromap.frames.roi import activity_map, auto_roi, check_roi, parse_roi
 
 SENSOR = (320, 200)
 WIN = 1000  # us per frame in these scenes

@@ -8,9 +8,9 @@ import pytest
 
 pytest.importorskip("sanafe")
 
-from neuromap.energy import load_profile  # noqa: E402
+from neuromap.energy.account import load_profile  # noqa: E402
 from neuromap.errors import UserError  # noqa: E402
-from neuromap.sanafe_check import sanafe_check  # noqa: E402
+from neuromap.energy.sanafe import sanafe_check  # noqa: E402
 
 
 def write_run(d, s, i0_lit, spikes, *, dt=0.04, and_block=10, movements=None, extra=None):

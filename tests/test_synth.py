@@ -8,15 +8,15 @@ import pytest
 
 from neuromap.errors import UserError
 from neuromap.events import CELEX5_SENSOR, validate_events
-from neuromap.frames import bin_events, n_frames
+from neuromap.frames.binning import bin_events, n_frames
 from neuromap.pooling import andpool, orpool
-from neuromap.synth import gaits, recut, synthesize
-from neuromap.synth.dvs import DVSParams, PixelArray, noise_events
-from neuromap.synth.edit import cut
-from neuromap.synth.hexapod import (LEG_NAMES, HexapodGeometry, Placement, describe_pose, joint_angles,
+from neuromap.events.synth import gaits, recut, synthesize
+from neuromap.events.synth.dvs import DVSParams, PixelArray, noise_events
+from neuromap.events.synth.edit import cut
+from neuromap.events.synth.hexapod import (LEG_NAMES, HexapodGeometry, Placement, describe_pose, joint_angles,
                                     leg_points)
-from neuromap.synth.stats import block_stats, frame_labels, robot_roi
-from neuromap.truth import load_truth
+from neuromap.events.synth.stats import block_stats, frame_labels, robot_roi
+from neuromap.events.truth import load_truth
 
 
 @pytest.fixture(scope="module")
@@ -281,8 +281,8 @@ def test_placement_anywhere_and_rotated():
 
 
 def test_save_writes_truth_beside(train, tmp_path):
-    from neuromap.io import read_recording
-    from neuromap.synth import save
+    from neuromap.events.io import read_recording
+    from neuromap.events.synth import save
 
     rec, truth = train
     small = type(rec)(rec.events[rec.events["t"] < 500_000], rec.sensor_size, 500_000)
@@ -368,11 +368,11 @@ def test_cli_bad_extension(tmp_path, capsys):
 
 def test_cli_writes_recording_truth_and_recut(train, tmp_path, capsys):
     from neuromap.cli import main
-    from neuromap.io import read_recording
+    from neuromap.events.io import read_recording
 
     rec, truth = train
-    from neuromap.synth import save
-    from neuromap.truth import GroundTruth
+    from neuromap.events.synth import save
+    from neuromap.events.truth import GroundTruth
 
     src = tmp_path / "train.npz"          # the first two slots (legs 1 and 2) of the training video
     short = type(rec)(rec.events[rec.events["t"] < 4_000_000], rec.sensor_size, 4_000_000)
@@ -392,7 +392,7 @@ def test_cli_writes_recording_truth_and_recut(train, tmp_path, capsys):
 
 
 def test_preview_figure(train, tmp_path):
-    from neuromap.synth import plot_preview
+    from neuromap.events.synth import plot_preview
 
     rec, truth = train
     short = type(rec)(rec.events[rec.events["t"] < 4_000_000], rec.sensor_size, 4_000_000)

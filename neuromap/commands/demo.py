@@ -12,7 +12,7 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    from neuromap.demo import run as run_demo
+    from neuromap.workflows.demo import run as run_demo
 
     run_demo(args.out, args.work, quick=args.quick)
     return 0

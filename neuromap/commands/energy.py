@@ -25,7 +25,7 @@ def add_parser(sub) -> None:
 def run(args) -> int:
     import sys
 
-    from neuromap.energy import _fmt_j, write_energy
+    from neuromap.energy.account import _fmt_j, write_energy
 
     doc = write_energy(args.run_dir, args.profile, args.out, include_static=True if args.static else None,
                        hops_ew=args.hops_ew, hops_ns=args.hops_ns, sanafe_check=args.sanafe_check)

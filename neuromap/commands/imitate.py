@@ -19,7 +19,7 @@ def add_parser(sub) -> None:
 def run(args) -> int:
     import sys
 
-    from neuromap.imitation import imitate_to_dir
+    from neuromap.workflows.imitate import imitate_to_dir
 
     summary = imitate_to_dir(args.recording, args.model, args.out, backend=args.backend, roi=args.roi)
     g = summary.get("gait")

@@ -1,5 +1,5 @@
 """``neuromap info REC``: what a recording holds (format, sensor, duration, events, rate), read
-from its header or streamed chunk by chunk, never loaded whole (:func:`neuromap.io.probe`)."""
+from its header or streamed chunk by chunk, never loaded whole (:func:`neuromap.events.io.probe`)."""
 from __future__ import annotations
 
 import json
@@ -43,7 +43,7 @@ def format_info(info: dict) -> str:
 
 
 def run(args) -> int:
-    from neuromap.io import probe
+    from neuromap.events.io import probe
 
     info = probe(args.recording, check=args.check)
     if args.json:

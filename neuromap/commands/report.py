@@ -20,9 +20,9 @@ def add_parser(sub) -> None:
 def run(args) -> int:
     import sys
 
-    from neuromap import energy as en
-    from neuromap.counters import collect
-    from neuromap.report import Report
+    from neuromap.energy import account as en
+    from neuromap.energy.counters import collect
+    from neuromap.report.page import Report
 
     for r in args.runs:
         collect(r)  # a directory without counters is a UserError before anything is written

@@ -58,9 +58,9 @@ def parse_centre(text):
 
 
 def run(args) -> int:
-    from neuromap.io import format_for, read_recording, write_recording
-    from neuromap.synth import gaits
-    from neuromap.truth import load_truth, truth_path
+    from neuromap.events.io import format_for, read_recording, write_recording
+    from neuromap.events.synth import gaits
+    from neuromap.events.truth import load_truth, truth_path
 
     out = Path(args.out)
     fmt = format_for(out)
@@ -84,13 +84,13 @@ def run(args) -> int:
     centre = parse_centre(args.centre)
 
     if args.recut_from:
-        from neuromap.synth.edit import recut
+        from neuromap.events.synth.edit import recut
 
         src = read_recording(args.recut_from)
         truth_src = load_truth(args.recut_from, required=True)
         rec, truth = recut(src, truth_src, g, args.loops)
     else:
-        from neuromap.synth import synthesize
+        from neuromap.events.synth import synthesize
 
         gaits.schedule(g, args.loops, args.cycle, args.pause)   # timing problems before any work
         rec, truth = synthesize(g, loops=args.loops, seed=args.seed, noise_hz=args.noise_hz, centre=centre,
@@ -111,7 +111,7 @@ def run(args) -> int:
 
         Path(tmp_truth).write_text(json.dumps(truth.to_json(), indent=1) + "\n")
         if args.preview:
-            from neuromap.synth.preview import plot_preview
+            from neuromap.events.synth.preview import plot_preview
 
             plot_preview(rec, truth, args.preview)
         mask = os.umask(0)

@@ -24,12 +24,12 @@ def run(args) -> int:
 
     from neuromap.errors import UserError
     from neuromap.config import load_model
-    from neuromap.outputs import OutputDir, save_npz, spikes_table
-    from neuromap.roi import roi_from_arg
-    from neuromap.pipeline import preprocess_path, save_activity
+    from neuromap.rundir import OutputDir, save_npz, spikes_table
+    from neuromap.frames.roi import roi_from_arg
+    from neuromap.preprocess import preprocess_path, save_activity
     from neuromap.snn import get_backend
-    from neuromap.training import train
-    from neuromap.truth import load_truth
+    from neuromap.task.training import train
+    from neuromap.events.truth import load_truth
 
     if args.max_loops is not None and args.max_loops < 1:
         raise UserError("--max-loops must be >= 1")

@@ -25,7 +25,7 @@ def add_parser(sub) -> None:
 def run(args) -> int:
     import sys
 
-    from neuromap.crossval import summary_lines, validate_to_dir
+    from neuromap.crossval.compare import summary_lines, validate_to_dir
 
     def log(msg):
         print(f"validate: {msg}", file=sys.stderr, flush=True)

@@ -13,7 +13,7 @@ def get_backend(name: str):
     import importlib
 
     modules = {"numpy": "neuromap.snn.reference", "brian2": "neuromap.snn.brian2_backend",
-               "lava": "neuromap.snn.lava_backend", "lava-fixed": "neuromap.snn.lava_fixed_backend"}
+               "lava": "neuromap.snn.lava_float", "lava-fixed": "neuromap.snn.lava_fixed"}
     if name not in modules:
         raise UserError(f"unknown backend {name!r} (choose from {', '.join(BACKENDS)})")
     try:

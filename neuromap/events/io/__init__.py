@@ -1,0 +1,553 @@
+"""Reading and writing event recordings: one registry, one module per file format.
+
+Formats (extension -> module; the library that does the decoding):
+
+==========  =====================  ==============================================  ===========
+format      extensions             reader / writer                                 sensor from
+==========  =====================  ==============================================  ===========
+npz         .npz                   numpy (zip members streamed)  / numpy           ``sensor_size``
+csv         .csv                   pandas (chunksize)            / plain text      ``# sensor_size=`` line
+hdf5        .h5 .hdf5 .hdf         h5py (sandboxed): ``events/   / h5py (plain    attrs / ``geometry``
+                                   {t,x,y,p}`` or ``CD/events``    or Metavision)
+aedat4      .aedat4                ``aedat`` (sandboxed)         / dv-processing   stream info
+dat         .dat                   ``expelliarmus`` (sandboxed)  / expelliarmus    ``% Width/Height``
+raw         .raw  (EVT2, EVT3)     EVT2: ``expelliarmus``,       / expelliarmus    ``% geometry`` /
+                                   EVT3: ``evt3`` (sandboxed)      (EVT2 only)     ``% format``
+==========  =====================  ==============================================  ===========
+
+The extension picks the format and the file's own header confirms it (magic bytes, header lines,
+HDF5 layout); a file whose header says it is something else is refused with a message naming what
+it looks like. The native decoders (``aedat``, ``expelliarmus``, ``evt3``, and HDF5 under h5py)
+abort the interpreter or loop forever on some damaged files, so they run in a disposable child
+process (:mod:`neuromap.events.io._sandbox`); numpy (npz) and pandas (CSV) run in process. neuromap's own writers store
+the event count in the file (header line, stream attribute, CSV comment), so that a file cut at a
+record boundary is reported as truncated; for other files such a cut cannot be seen.
+
+Public API::
+
+    read_recording(path)                      -> Recording (whole file, validated)
+    iter_chunks(path, chunk_events=1_000_000) -> iterator of EVENT_DTYPE arrays (validated)
+    open_stream(path, chunk_events=...)       -> EventStream (.sensor_size, .duration_us, iterable)
+    probe(path)                               -> dict (format, sensor_size, n_events, t_first, ...)
+    write_recording(rec, path)                -> Path (atomic)
+    write_chunks(path, chunks, sensor_size, duration_us=None) -> Path (atomic, streaming where
+                                                 the format allows: hdf5, csv, aedat4)
+
+Every problem with an input file raises :class:`~neuromap.errors.UserError` naming the file: an
+empty or truncated file, wrong magic, garbage with a known extension, missing fields, non-numeric
+values, coordinates outside the sensor, negative timestamps, no events, and timestamps that go
+backwards. Whatever a library raises is caught and reworded; nothing else escapes.
+
+**Unsorted timestamps are refused, not sorted.** Decreasing timestamps in an event file are a sign
+of damage or of a broken encoder far more often than of a harmless reordering (the expelliarmus
+EVT3 writer, for one, produces them), sorting would hide that; and a recording larger than memory
+cannot be sorted while it streams, so sorting would make ``read_recording`` and ``iter_chunks``
+disagree. The error names the first event whose timestamp decreases; re-save the recording
+sorted (``neuromap.events.sort_events``) if the order really is meaningless. This matches
+:func:`neuromap.events.validate_events`. (DAT stores 32-bit timestamps that the decoder unwraps,
+so there a decrease reads as a forward jump of about 2**32 us: a jump of 2**31 us or more between
+consecutive events is refused as "not time-sorted" too.)
+
+**Wall-clock timestamps.** Frames are counted from t = 0 (DESIGN.md section 5), but cameras often
+stamp events with microseconds since 1970 (DV's AEDAT4, ROS conversions). When the first event of a
+file without a stored neuromap duration is at or after 2**40 us (12.7 days), every timestamp is
+shifted so that the first event is at t = 0, and the shift is kept in ``meta["t_origin_us"]``.
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Iterable, Iterator, Optional
+
+import numpy as np
+
+from neuromap.errors import UserError
+from neuromap.events import CELEX5_SENSOR, EVENT_DTYPE, Recording, _check_sensor, make_events
+from neuromap.rundir import atomic_path
+
+#: First timestamps at or above this are taken as wall-clock time and shifted to start at 0.
+EPOCH_SHIFT_US = 2 ** 40
+#: Default number of events per chunk for :func:`iter_chunks`.
+DEFAULT_CHUNK_EVENTS = 1_000_000
+#: How many bytes of a file's start are handed to the format sniffers.
+HEAD_BYTES = 4096
+
+
+@dataclass
+class Source:
+    """An opened recording file, before validation (what a format's ``open`` returns).
+
+    ``chunks(n)`` yields EVENT_DTYPE arrays in file order (any sizes); the registry validates,
+    shifts and re-batches them. ``quick()`` may return a dict with ``n_events``, ``t_first`` and
+    ``t_last`` read cheaply (headers, dataset shapes, first/last element); None means "stream it".
+    ``close()`` releases what ``open`` acquired (a decoder process, a file handle).
+    """
+
+    format: str
+    path: Path
+    sensor_size: tuple[int, int]
+    chunks: Callable[[int], Iterator[np.ndarray]]
+    sensor_from_file: bool = True
+    duration_us: Optional[int] = None     # stored in the file by neuromap (or another writer)
+    meta: dict = field(default_factory=dict)
+    quick: Optional[Callable[[], Optional[dict]]] = None
+    close: Callable[[], None] = lambda: None
+    #: consecutive-timestamp jump that means "decreasing timestamp, unwrapped by the decoder"
+    max_gap_us: Optional[int] = None
+    #: event count the file's header promises (neuromap's writers store it), to catch truncation
+    #: at a record boundary, which formats without a count cannot show
+    n_events_stored: Optional[int] = None
+
+
+@dataclass(frozen=True)
+class Format:
+    """A file format: extensions, an ``open(path) -> Source``, a ``sniff(head_bytes) -> bool``
+    confirming the file's own header, and optional writers."""
+
+    name: str
+    extensions: tuple[str, ...]
+    open: Callable[[Path], Source]
+    write: Optional[Callable[[Recording, Path], None]] = None
+    sniff: Optional[Callable[[bytes], bool]] = None
+    write_stream: Optional[Callable[[Path, Iterable[np.ndarray], tuple[int, int], Optional[int]], None]] = None
+    description: str = ""
+
+    def read(self, path: str | os.PathLike) -> Recording:
+        """The whole recording (validated); same as :func:`read_recording`."""
+        return read_recording(path)
+
+
+_FORMATS: dict[str, Format] = {}
+_BY_NAME: dict[str, Format] = {}
+
+
+def register(fmt: Format) -> Format:
+    for ext in fmt.extensions:
+        _FORMATS[ext.lower()] = fmt
+    _BY_NAME[fmt.name] = fmt
+    return fmt
+
+
+def formats() -> dict[str, Format]:
+    """Extension -> format, for every registered format."""
+    _load_builtin()
+    return dict(_FORMATS)
+
+
+def format_for(path: str | os.PathLike) -> Format:
+    _load_builtin()
+    name = Path(path).name.lower()
+    # longest extension first, so ".truth.json"-style double suffixes could be added later
+    for ext in sorted(_FORMATS, key=len, reverse=True):
+        if name.endswith(ext):
+            return _FORMATS[ext]
+    known = ", ".join(sorted(_FORMATS))
+    raise UserError(f"{path}: unknown recording format (known extensions: {known})")
+
+
+# ------------------------------------------------------------------------------------ opening
+def _read_head(path: Path) -> bytes:
+    try:
+        with open(path, "rb") as f:
+            return f.read(HEAD_BYTES)
+    except OSError as exc:
+        raise UserError(f"{path}: cannot read ({exc.strerror or exc})") from None
+
+
+def _open_source(path: str | os.PathLike) -> tuple[Format, Source]:
+    path = Path(path)
+    fmt = format_for(path)
+    if not path.exists():
+        raise UserError(f"{path}: no such file")
+    if not path.is_file():
+        raise UserError(f"{path}: not a file")
+    head = _read_head(path)
+    if not head:
+        raise UserError(f"{path}: empty file (0 bytes)")
+    if fmt.sniff is not None and not _safe_sniff(fmt, head):
+        others = [f.name for f in dict.fromkeys(_FORMATS.values()) if f is not fmt and _safe_sniff(f, head)]
+        hint = f"; its header looks like {others[0]}" if others else ""
+        raise UserError(f"{path}: not a valid {fmt.name} file (wrong magic/header for {fmt.description or fmt.name}{hint})")
+    with reworded(path, fmt.name):
+        src = fmt.open(path)
+    src.meta.setdefault("source", str(path))
+    src.meta.setdefault("format", fmt.name)
+    src.sensor_size = _check_sensor(src.sensor_size, str(path))
+    return fmt, src
+
+
+def _safe_sniff(fmt: Format, head: bytes) -> bool:
+    try:
+        return bool(fmt.sniff(head))
+    except Exception:  # a sniffer is a heuristic; it must never be the thing that fails
+        return False
+
+
+class reworded:
+    """Context manager: any exception but UserError becomes a one-line UserError naming the file."""
+
+    def __init__(self, path, fmt_name: str):
+        self.path, self.fmt_name = path, fmt_name
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc is None or isinstance(exc, (UserError, KeyboardInterrupt, SystemExit, GeneratorExit)):
+            return False
+        raise UserError(f"{self.path}: cannot read {self.fmt_name} file ({describe(exc)})") from None
+
+
+def describe(exc: BaseException) -> str:
+    """``Type: first line of the message``, short."""
+    text = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+    if len(text) > 200:
+        text = text[:200] + "..."
+    if isinstance(exc, MemoryError):
+        return "out of memory while decoding: the file's sizes are implausible"
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+# ---------------------------------------------------------------------------------- streaming
+class EventStream:
+    """A recording read chunk by chunk: ``sensor_size``, ``format``, ``meta`` and the stored
+    ``duration_us`` (None if the file stores none; after iteration it holds the duration the
+    recording has: the stored one or last timestamp + 1). Iterate once for validated chunks."""
+
+    def __init__(self, path, chunk_events: int = DEFAULT_CHUNK_EVENTS, *, allow_empty: bool = False):
+        chunk_events = int(chunk_events)
+        if chunk_events < 1:
+            raise UserError(f"chunk_events must be >= 1, got {chunk_events}")
+        self.path = Path(path)
+        self._fmt, self._src = _open_source(self.path)
+        self.format = self._fmt.name
+        self.sensor_size = self._src.sensor_size
+        self.duration_us = self._src.duration_us
+        self.meta = dict(self._src.meta)
+        self.chunk_events = chunk_events
+        self.allow_empty = allow_empty
+        self.n_events = 0
+        self.t_first: Optional[int] = None
+        self.t_last: Optional[int] = None
+        self._used = False
+
+    def __iter__(self) -> Iterator[np.ndarray]:
+        if self._used:
+            raise UserError(f"{self.path}: an EventStream can be iterated only once")
+        self._used = True
+        return self._run()
+
+    def close(self) -> None:
+        self._src.close()
+
+    def __enter__(self) -> "EventStream":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def _run(self) -> Iterator[np.ndarray]:
+        src, path = self._src, self.path
+        W, H = self.sensor_size
+        last_t = None
+        shift = 0
+        pending: list[np.ndarray] = []
+        n_pending = 0
+        n = self.chunk_events
+        try:
+            with reworded(path, self.format):
+                for raw in src.chunks(n):
+                    if raw.dtype != EVENT_DTYPE:
+                        raise UserError(f"{path}: internal: reader returned dtype {raw.dtype}")
+                    if not raw.size:
+                        continue
+                    t = raw["t"]
+                    if last_t is None:
+                        first = int(t[0])
+                        if src.duration_us is None and first >= EPOCH_SHIFT_US:
+                            shift = first
+                            self.meta["t_origin_us"] = shift
+                    if shift:
+                        raw = raw.copy()
+                        raw["t"] -= shift
+                        t = raw["t"]
+                    _check_chunk(raw, self.n_events, last_t, W, H, path, src.max_gap_us)
+                    if last_t is None:
+                        self.t_first = int(t[0])
+                    last_t = int(t[-1])
+                    self.n_events += raw.size
+                    pending.append(raw)
+                    n_pending += raw.size
+                    while n_pending >= n:
+                        buf = pending[0] if len(pending) == 1 else np.concatenate(pending)
+                        yield buf[:n]
+                        rest = buf[n:]
+                        pending = [rest] if rest.size else []
+                        n_pending = rest.size
+            if n_pending:
+                yield pending[0] if len(pending) == 1 else np.concatenate(pending)
+            self.t_last = last_t
+            _check_count(path, src.n_events_stored, self.n_events)
+            if self.n_events == 0 and not self.allow_empty:
+                raise UserError(f"{path}: recording holds no events")
+            if self.duration_us is not None and last_t is not None and self.duration_us <= last_t:
+                raise UserError(f"{path}: stored duration {self.duration_us} us ends before the last event "
+                                f"at {last_t} us")
+            if self.duration_us is None:
+                self.duration_us = last_t + 1 if last_t is not None else 0
+        finally:
+            src.close()
+
+
+_CHUNK_OK = []   # [kernel or None], compiled on first use (numba's import and compile cost ~1 s)
+
+
+def _chunk_kernel():
+    """A numba kernel that validates a chunk in one pass (instead of six numpy passes); when it
+    finds a problem, the numpy code in :func:`_check_chunk` says what and where."""
+    if not _CHUNK_OK:
+        try:
+            import numba as nb
+
+            @nb.njit(cache=True, nogil=True)
+            def ok(t, x, y, p, last_t, W, H, max_gap):  # pragma: no cover - compiled
+                prev = last_t
+                for i in range(t.shape[0]):
+                    ti = t[i]
+                    if ti < 0 or ti < prev or x[i] >= W or y[i] >= H or p[i] < 0 or p[i] > 1:
+                        return False
+                    if max_gap > 0 and (i > 0 or last_t >= 0) and ti - prev >= max_gap:
+                        return False
+                    prev = ti
+                return True
+
+            _CHUNK_OK.append(ok)
+        except ImportError:  # pragma: no cover
+            _CHUNK_OK.append(None)
+    return _CHUNK_OK[0]
+
+
+def _check_chunk(ev: np.ndarray, offset: int, last_t, W: int, H: int, path, max_gap) -> None:
+    """Validate one chunk of a stream (global event indices in messages)."""
+    kernel = _chunk_kernel() if ev.size >= 65536 else None
+    if kernel is not None and kernel(ev["t"], ev["x"], ev["y"], ev["p"], -1 if last_t is None else int(last_t),
+                                     int(W), int(H), int(max_gap or 0)):
+        return
+    t = ev["t"]
+    tmin = int(t.min())
+    if tmin < 0:
+        i = offset + int(np.argmax(t < 0))
+        raise UserError(f"{path}: negative timestamp {tmin} us (event {i})")
+    if last_t is not None and int(t[0]) < last_t:
+        raise UserError(f"{path}: timestamps decrease at event {offset} ({last_t} -> {int(t[0])} us); "
+                        f"neuromap needs time-sorted recordings")
+    d = np.diff(t)
+    if d.size and int(d.min()) < 0:
+        i = int(np.argmax(d < 0)) + 1
+        raise UserError(f"{path}: timestamps decrease at event {offset + i} ({int(t[i - 1])} -> {int(t[i])} us); "
+                        f"neuromap needs time-sorted recordings")
+    if max_gap is not None:
+        gaps = d if last_t is None else np.concatenate([[int(t[0]) - last_t], d])
+        if gaps.size and int(gaps.max()) >= max_gap:
+            j = int(np.argmax(gaps >= max_gap))
+            i = offset + j + (0 if last_t is not None else 1)
+            raise UserError(f"{path}: timestamps jump by {int(gaps[j])} us at event {i}: the file is not "
+                            f"time-sorted (its 32-bit timestamps wrap, so a decrease reads as a jump)")
+    if int(ev["x"].max()) >= W or int(ev["y"].max()) >= H:
+        j = int(np.argmax((ev["x"] >= W) | (ev["y"] >= H)))
+        raise UserError(f"{path}: event {offset + j} at (x={int(ev['x'][j])}, y={int(ev['y'][j])}) is outside "
+                        f"the {W}x{H} sensor")
+    p = ev["p"]
+    if int(p.min()) < 0 or int(p.max()) > 1:
+        j = int(np.argmax((p < 0) | (p > 1)))
+        raise UserError(f"{path}: event {offset + j} has polarity {int(p[j])} (expected 0 or 1)")
+
+
+def _check_count(path, stored, found) -> None:
+    if stored is not None and stored != found:
+        raise UserError(f"{path}: holds {found} events but its header says {stored}: the file is "
+                        f"{'truncated' if found < stored else 'damaged'}")
+
+
+def open_stream(path: str | os.PathLike, chunk_events: int = DEFAULT_CHUNK_EVENTS, *,
+                allow_empty: bool = False) -> EventStream:
+    """Open ``path`` for chunked reading; see :class:`EventStream`."""
+    return EventStream(path, chunk_events, allow_empty=allow_empty)
+
+
+def iter_chunks(path: str | os.PathLike, chunk_events: int = DEFAULT_CHUNK_EVENTS, *,
+                allow_empty: bool = False) -> Iterator[np.ndarray]:
+    """Validated, time-sorted EVENT_DTYPE chunks of ``path``: each exactly ``chunk_events`` long
+    except the last. Memory stays bounded by a few chunks whatever the file size. Raises
+    :class:`UserError` (when the file is opened, or while iterating) on any problem."""
+    return iter(EventStream(path, chunk_events, allow_empty=allow_empty))
+
+
+def read_recording(path: str | os.PathLike, *, allow_empty: bool = False) -> Recording:
+    """Read a recording by extension; validate it; raise UserError on any problem."""
+    stream = EventStream(path, DEFAULT_CHUNK_EVENTS, allow_empty=allow_empty)
+    parts = list(stream)
+    events = np.concatenate(parts) if len(parts) > 1 else (parts[0] if parts else np.empty(0, EVENT_DTYPE))
+    meta = dict(stream.meta)
+    meta["sensor_from_file"] = stream._src.sensor_from_file
+    rec = Recording(events, stream.sensor_size, stream.duration_us, meta=meta)
+    return rec.validate(allow_empty=allow_empty)
+
+
+def probe(path: str | os.PathLike, *, check: bool = False) -> dict:
+    """What a recording holds, without loading it: a dict with ``path``, ``format``,
+    ``encoding`` (layout / EVT version where it applies), ``sensor_size`` (W, H),
+    ``sensor_from_file``, ``n_events``, ``t_first``, ``t_last`` (us), ``duration_us`` (from t = 0),
+    ``duration_s``, ``rate_hz`` (events per second of duration), ``file_bytes`` and ``streamed``.
+
+    Formats whose header or layout gives the count (npz, HDF5) are answered from that and from the
+    first and last events; the others are decoded chunk by chunk (bounded memory), and then every
+    event is validated too (``streamed`` True). ``check=True`` streams and validates every format.
+    Raises UserError on a malformed file or one with no events."""
+    path = Path(path)
+    stream = EventStream(path, DEFAULT_CHUNK_EVENTS)
+    src = stream._src
+    info = None
+    if src.quick is not None and not check:
+        try:
+            with reworded(path, stream.format):
+                info = src.quick()
+        except BaseException:
+            src.close()
+            raise
+        if info is not None:
+            src.close()
+    if info is not None:
+        n, t0, t1 = int(info["n_events"]), info.get("t_first"), info.get("t_last")
+        _check_count(path, src.n_events_stored, n)
+        if n == 0:
+            raise UserError(f"{path}: recording holds no events")
+        shift = 0
+        if stream.duration_us is None and t0 is not None and t0 >= EPOCH_SHIFT_US:
+            shift = int(t0)
+            stream.meta["t_origin_us"] = shift
+        t0, t1 = int(t0) - shift, int(t1) - shift
+        if t0 < 0:
+            raise UserError(f"{path}: negative timestamp {t0} us (event 0)")
+        if t1 < t0:
+            raise UserError(f"{path}: timestamps decrease (first {t0} us, last {t1} us); neuromap needs "
+                            f"time-sorted recordings")
+        duration = stream.duration_us if stream.duration_us is not None else t1 + 1
+        if duration <= t1:
+            raise UserError(f"{path}: stored duration {duration} us ends before the last event at {t1} us")
+        streamed = False
+    else:
+        for _ in stream:
+            pass
+        n, t0, t1, duration = stream.n_events, stream.t_first, stream.t_last, stream.duration_us
+        streamed = True
+    out = {
+        "path": str(path),
+        "format": stream.format,
+        "encoding": stream.meta.get("encoding", stream.format),
+        "sensor_size": tuple(stream.sensor_size),
+        "sensor_from_file": bool(src.sensor_from_file),
+        "n_events": int(n),
+        "t_first": int(t0),
+        "t_last": int(t1),
+        "duration_us": int(duration),
+        "duration_s": int(duration) / 1e6,
+        "rate_hz": (int(n) / (int(duration) / 1e6)) if duration else 0.0,
+        "file_bytes": path.stat().st_size,
+        "streamed": streamed,
+    }
+    if "t_origin_us" in stream.meta:
+        out["t_origin_us"] = int(stream.meta["t_origin_us"])
+    return out
+
+
+# ------------------------------------------------------------------------------------ writing
+def write_recording(rec: Recording, path: str | os.PathLike) -> Path:
+    """Write ``rec`` atomically in the format named by ``path``'s extension."""
+    path = Path(path)
+    fmt = format_for(path)
+    if fmt.write is None:
+        raise UserError(f"{path}: format {fmt.name} is read-only in neuromap")
+    rec.validate(allow_empty=True)
+    with atomic_path(path) as tmp:
+        fmt.write(rec, tmp)
+    return path
+
+
+def write_chunks(path: str | os.PathLike, chunks: Iterable[np.ndarray], sensor_size: tuple[int, int],
+                 duration_us: Optional[int] = None) -> Path:
+    """Write a time-sorted stream of EVENT_DTYPE chunks atomically. Formats with a streaming
+    writer (hdf5, csv, aedat4) keep memory bounded; the others collect the chunks first."""
+    path = Path(path)
+    fmt = format_for(path)
+    sensor_size = _check_sensor(sensor_size, str(path))
+    if fmt.write_stream is None:
+        if fmt.write is None:
+            raise UserError(f"{path}: format {fmt.name} is read-only in neuromap")
+        parts = list(chunks)
+        ev = np.concatenate(parts) if parts else np.empty(0, EVENT_DTYPE)
+        return write_recording(Recording(ev, sensor_size, duration_us), path)
+    checked = _checked_chunks(chunks, sensor_size, str(path))
+    with atomic_path(path) as tmp:
+        fmt.write_stream(tmp, checked, sensor_size, duration_us)
+    return path
+
+
+def _checked_chunks(chunks, sensor_size, source):
+    W, H = sensor_size
+    last_t, n = None, 0
+    for ch in chunks:
+        if not isinstance(ch, np.ndarray) or ch.dtype != EVENT_DTYPE:
+            raise UserError(f"{source}: chunks must be EVENT_DTYPE arrays")
+        if not ch.size:
+            continue
+        _check_chunk(ch, n, last_t, W, H, source, None)
+        last_t = int(ch["t"][-1])
+        n += ch.size
+        yield ch
+
+
+# ------------------------------------------------------------------------------------ helpers
+def to_events(t, x, y, p, *, source: str) -> np.ndarray:
+    """:func:`neuromap.events.make_events` for integer columns, with min/max checks instead of
+    ``np.isin`` (5x faster on 1 M events); anything unusual (floats, other shapes, values out of
+    range) goes through ``make_events`` itself, for its checks and messages."""
+    cols = [np.asarray(a) for a in (t, x, y, p)]
+    if (any(a.ndim != 1 or a.dtype.kind not in "biu" for a in cols)
+            or len({a.shape[0] for a in cols}) != 1):
+        return make_events(t, x, y, p, source=source)
+    n = cols[0].shape[0]
+    out = np.empty(n, dtype=EVENT_DTYPE)
+    if not n:
+        return out
+    for a in cols[1:3]:
+        if a.dtype != np.uint16 and (int(a.min()) < 0 or int(a.max()) > 65535):
+            return make_events(t, x, y, p, source=source)
+    pmin, pmax = int(cols[3].min()), int(cols[3].max())
+    if pmin < -1 or pmax > 1:
+        return make_events(t, x, y, p, source=source)
+    out["t"] = cols[0]
+    out["x"] = cols[1]
+    out["y"] = cols[2]
+    out["p"] = cols[3] if pmin >= 0 else (cols[3] > 0)
+    return out
+
+
+def default_sensor() -> tuple[int, int]:
+    """The sensor assumed when a file carries none: the CeleX-5's 1280x800."""
+    return CELEX5_SENSOR
+
+
+_loaded = False
+
+
+def _load_builtin() -> None:
+    global _loaded
+    if _loaded:
+        return
+    _loaded = True
+    import importlib
+
+    for name in ("npz", "csv", "hdf5", "aedat4", "prophesee"):
+        importlib.import_module(f"neuromap.events.io.{name}")

@@ -1,0 +1,267 @@
+"""Run the native event decoders (aedat, expelliarmus) in disposable child processes.
+
+Why: on damaged files these libraries can abort the interpreter or loop forever (measurements in
+:mod:`neuromap.events.io._worker`). Design:
+
+* a **zygote** (``python -c "...zygote_main(fd)"``, started once per neuromap process, on first
+  use) imports numpy and the decoders and then only forks workers on request;
+* a **worker** serves any number of files over a socket, and hands the decoded events over in
+  a shared-memory file (two 16 MB slots, a memfd; the socket carries only their slot numbers);
+  a worker that is not needed any more is
+  kept for reuse (at most :data:`MAX_IDLE`), one that crashed, stalled or was abandoned mid-file is
+  killed and replaced (one fork, tens of ms);
+* the parent waits for each message at most :data:`TIMEOUT_S` seconds (environment variable
+  ``NEUROMAP_DECODER_TIMEOUT_S``); a decoder that makes no progress for that long is killed and the
+  file reported as damaged.
+
+Use :func:`stream`: it yields header dicts and EVENT_DTYPE arrays, and raises UserError.
+"""
+from __future__ import annotations
+
+import atexit
+import json
+import mmap
+import os
+import signal
+import socket
+import struct
+import subprocess
+import sys
+import threading
+from multiprocessing.connection import Connection
+from pathlib import Path
+from typing import Iterator, Optional, Union
+
+import numpy as np
+
+from neuromap.errors import UserError
+from neuromap.events import EVENT_DTYPE
+
+TIMEOUT_S = float(os.environ.get("NEUROMAP_DECODER_TIMEOUT_S", "120"))
+#: How long the zygote may take to start (seconds).
+ZYGOTE_START_TIMEOUT_S = 120.0
+#: Idle workers kept for reuse.
+MAX_IDLE = 2
+#: Shared-memory transfer: two slots of this many bytes (1.29 M events each).
+SLOT_BYTES = 16 << 20
+N_SLOTS = 2
+
+_lock = threading.Lock()
+_idle: list["_Worker"] = []
+_zygote: Optional["_Zygote"] = None
+#: How many worker processes this process has started (tests and benchmarks read it).
+started = 0
+
+
+class _Zygote:
+    def __init__(self):
+        import neuromap
+
+        parent, child = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
+        env = dict(os.environ)
+        root = str(Path(neuromap.__file__).resolve().parent.parent)
+        env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+        code = "import sys; from neuromap.events.io._worker import zygote_main; zygote_main(int(sys.argv[1]))"
+        self.proc = subprocess.Popen([sys.executable, "-c", code, str(child.fileno())], pass_fds=(child.fileno(),),
+                                     stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                     stderr=subprocess.DEVNULL, env=env, close_fds=True)
+        child.close()
+        self.ctl = parent
+        self.owner = os.getpid()
+        self.first = True
+
+    def alive(self) -> bool:
+        return self.owner == os.getpid() and self.proc.poll() is None
+
+    def fork_worker(self) -> tuple[int, Connection, Optional[mmap.mmap]]:
+        
+        mine, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
+        shm_fd, shm = None, None
+        try:   # shared memory for the events (a memfd: no file, freed with its last user)
+            shm_fd = os.memfd_create("neuromap-decoder", getattr(os, "MFD_CLOEXEC", 0))
+            os.ftruncate(shm_fd, SLOT_BYTES * N_SLOTS)
+            shm = mmap.mmap(shm_fd, SLOT_BYTES * N_SLOTS)
+        except (AttributeError, OSError, ValueError):
+            if shm_fd is not None:
+                os.close(shm_fd)
+            shm_fd, shm = None, None
+        try:
+            socket.send_fds(self.ctl, [b"W"], [theirs.fileno()] + ([shm_fd] if shm_fd is not None else []))
+            self.ctl.settimeout(ZYGOTE_START_TIMEOUT_S if self.first else 30.0)
+            data = b""
+            while len(data) < 8:
+                part = self.ctl.recv(8 - len(data))
+                if not part:
+                    raise OSError("zygote closed its socket")
+                data += part
+            self.first = False
+        finally:
+            theirs.close()
+            if shm_fd is not None:
+                os.close(shm_fd)
+        return struct.unpack("<q", data)[0], Connection(mine.detach()), shm
+
+    def close(self) -> None:
+        try:
+            self.ctl.close()
+        except Exception:
+            pass
+        try:
+            self.proc.wait(timeout=5)
+        except Exception:
+            try:
+                self.proc.kill()
+            except Exception:
+                pass
+
+
+class _Worker:
+    def __init__(self):
+        global _zygote, started
+        for attempt in range(2):
+            if _zygote is None or not _zygote.alive():
+                _zygote = _Zygote()
+            try:
+                self.pid, self.conn, self.shm = _zygote.fork_worker()
+                break
+            except OSError:
+                _zygote.close()
+                _zygote = None
+                if attempt:
+                    raise UserError("cannot start a decoder process (the decoder zygote does not answer; "
+                                    "are aedat and expelliarmus importable?)") from None
+        self.owner = os.getpid()
+        started += 1
+
+    def alive(self) -> bool:
+        if self.owner != os.getpid():
+            return False
+        try:
+            os.kill(self.pid, 0)
+            return True
+        except OSError:
+            return False
+
+    def kill(self) -> None:
+        if self.owner == os.getpid():
+            try:
+                os.kill(self.pid, signal.SIGKILL)
+            except OSError:
+                pass
+        try:
+            self.conn.close()
+        except Exception:
+            pass
+        if self.shm is not None:
+            try:
+                self.shm.close()
+            except Exception:
+                pass
+
+
+def _acquire() -> _Worker:
+    with _lock:
+        while _idle:
+            w = _idle.pop()
+            if w.alive():
+                return w
+            w.kill()
+        return _Worker()
+
+
+def _release(w: _Worker) -> None:
+    with _lock:
+        if len(_idle) < MAX_IDLE and w.alive():
+            _idle.append(w)
+            return
+    w.kill()
+
+
+@atexit.register
+def shutdown() -> None:
+    """Stop the idle workers and the zygote (both also end when this process ends)."""
+    global _zygote
+    with _lock:
+        while _idle:
+            _idle.pop().kill()
+        if _zygote is not None and _zygote.owner == os.getpid():
+            _zygote.close()
+        _zygote = None
+
+
+def _records(buf: bytes):
+    """Split one message into ``(tag, memoryview)`` records."""
+    mv = memoryview(buf)
+    pos, n = 0, len(buf)
+    while pos < n:
+        if pos + 9 > n:
+            raise ValueError("truncated record header")
+        tag = bytes(mv[pos:pos + 1])
+        size = struct.unpack_from("<Q", buf, pos + 1)[0]
+        pos += 9
+        if pos + size > n:
+            raise ValueError("truncated record")
+        yield tag, mv[pos:pos + size]
+        pos += size
+
+
+def stream(kind: str, path, chunk_events: int, *, source: str, label: str) -> Iterator[Union[dict, np.ndarray]]:
+    """Decode ``path`` with decoder ``kind`` in a worker; yield header dicts and event arrays.
+
+    Raises UserError naming ``source`` when the decoder reports an error, crashes or stalls.
+    A worker whose reply was read to its end is reused; closing the generator before that kills it
+    (it may be blocked writing to the socket).
+    """
+    w = _acquire()
+    done = False
+    try:
+        try:
+            w.conn.send_bytes(json.dumps({"kind": kind, "path": str(path), "chunk": int(chunk_events)}).encode())
+        except (OSError, EOFError):
+            raise UserError(f"{source}: the {label} decoder process could not be reached") from None
+        while not done:
+            if not w.conn.poll(TIMEOUT_S):
+                raise UserError(f"{source}: the {label} decoder made no progress for {TIMEOUT_S:g} s "
+                                f"(the file is probably damaged)")
+            try:
+                buf = w.conn.recv_bytes()
+            except (EOFError, OSError):
+                raise UserError(f"{source}: the {label} decoder crashed on this file; the file is damaged "
+                                f"or not a valid {label} file") from None
+            items = []
+            try:
+                for tag, payload in _records(buf):
+                    if tag == b"S":
+                        slot, count = struct.unpack("<BQ", payload)
+                        if w.shm is None or slot >= N_SLOTS or count * EVENT_DTYPE.itemsize > SLOT_BYTES:
+                            raise ValueError("bad shared-memory record")
+                        items.append(np.frombuffer(w.shm, dtype=EVENT_DTYPE, count=count,
+                                                   offset=slot * SLOT_BYTES).copy())
+                        w.conn.send_bytes(b"A" + bytes([slot]))     # the slot is free again
+                    elif tag == b"C":
+                        if payload.nbytes % EVENT_DTYPE.itemsize:
+                            raise ValueError("partial event")
+                        items.append(np.frombuffer(payload, dtype=EVENT_DTYPE).copy())
+                    elif tag == b"J":
+                        msg = json.loads(bytes(payload).decode())
+                        if msg.get("end") or "error" in msg or "user_error" in msg:
+                            done = True  # the worker is idle again, whatever the consumer does now
+                        items.append(msg)
+                    else:
+                        raise ValueError(f"unknown record {tag!r}")
+            except ValueError as exc:
+                raise UserError(f"{source}: internal: unreadable message from the decoder ({exc})") from None
+            for item in items:
+                if isinstance(item, dict):
+                    if "user_error" in item:
+                        raise UserError(item["user_error"])
+                    if "error" in item:
+                        raise UserError(f"{source}: cannot decode {label} file ({item['error']})")
+                    if item.get("end"):
+                        return
+                yield item
+    finally:
+        if done:
+            _release(w)
+        else:
+            w.kill()

@@ -1,0 +1,351 @@
+"""The decoder side of :mod:`neuromap.events.io._sandbox`: runs in a child process, never in neuromap's.
+
+Measured on damaged files (random byte mutations of small valid files): ``aedat`` 2.3 aborts the
+interpreter on about 1 in 100 ("panic in a destructor during cleanup", SIGABRT) and raises a Rust
+``PanicException`` (a BaseException) on about 1 in 10; ``dv-processing`` 2.0.4 loops forever on
+some; ``expelliarmus`` 1.1 loops forever when a header line has no newline, prints ``ERROR:``/
+``WARNING:`` lines on stdout, and stops silently (returning fewer events) on an unknown event type;
+HDF5 2.0.0 (in h5py 3.16) loops forever, holding the GIL, on a file with three bytes shifted.
+So each decoder runs here, with stdout/stderr sent to /dev/null and an address-space limit, and
+talks to the parent over a socket. Workers are forked from a *zygote* (:func:`zygote_main`): one
+clean interpreter per neuromap process that has imported numpy and the decoders, so a new worker
+costs one fork (tens of ms) instead of an interpreter start (seconds), and nothing of the user's
+program (its ``__main__``) is re-imported.
+
+Protocol (see :func:`serve`): the parent sends a JSON request; the worker answers with records:
+``b"S"`` (events in a shared-memory slot), ``b"C"`` + raw EVENT_DTYPE bytes, or ``b"J"`` + json
+(a header dict, then ``{"end": true}`` or ``{"error": "..."}``), then waits for the next request.
+"""
+from __future__ import annotations
+
+import json
+import os
+import struct
+
+import numpy as np
+
+from neuromap.errors import UserError
+from neuromap.events import EVENT_DTYPE
+from neuromap.events.io._sandbox import N_SLOTS, SLOT_BYTES
+
+try:  # imported here so that the zygote has them loaded once
+    import aedat as _aedat
+except Exception:  # pragma: no cover - reported when used
+    _aedat = None
+try:
+    from expelliarmus import Wizard as _Wizard
+except Exception:  # pragma: no cover
+    _Wizard = None
+try:
+    import evt3 as _evt3
+except Exception:  # pragma: no cover
+    _evt3 = None
+try:
+    import h5py as _h5py  # noqa: F401  (preloaded for neuromap.io.hdf5's decoder side)
+except Exception:  # pragma: no cover
+    _h5py = None
+
+#: Address-space cap for the decoder process (bytes).
+ADDRESS_SPACE_LIMIT = 16 * 2 ** 30
+#: Read buffer handed to expelliarmus (bytes).
+EXPELLIARMUS_BUFFER = 1 << 20
+
+
+def zygote_main(ctl_fd: int) -> None:
+    """The zygote: a clean interpreter with numpy and the decoders imported, that forks one
+    worker per request. A request is one byte plus a socket (and optionally a shared-memory file
+    descriptor) passed with SCM_RIGHTS; the reply is the worker's pid (8 bytes). Exits when the control socket closes (its parent is gone)."""
+    import signal
+    import socket
+    import struct
+    from multiprocessing.connection import Connection
+
+    _quiet()
+    signal.signal(signal.SIGCHLD, signal.SIG_IGN)  # workers are reaped automatically
+    ctl = socket.socket(fileno=ctl_fd)
+    while True:
+        try:
+            msg, fds, _, _ = socket.recv_fds(ctl, 16, 4)
+        except (OSError, InterruptedError):
+            os._exit(0)
+        if not msg:
+            os._exit(0)
+        if not fds:
+            continue
+        pid = os.fork()
+        if pid == 0:
+            try:
+                ctl.close()
+                for fd in fds[2:]:
+                    os.close(fd)
+                signal.signal(signal.SIGCHLD, signal.SIG_DFL)
+                serve(Connection(fds[0]), fds[1] if len(fds) > 1 else None)
+            finally:
+                os._exit(0)
+        for fd in fds:
+            os.close(fd)
+        try:
+            ctl.sendall(struct.pack("<q", pid))
+        except OSError:
+            os._exit(0)
+
+
+#: Smaller arrays go through the socket with the rest of the reply (one message for a small file).
+SHM_MIN_BYTES = 1 << 20
+
+
+def serve(conn, shm_fd=None) -> None:
+    """Worker main loop.
+
+    Requests are JSON ``{"kind", "path", "chunk"}`` messages; ``b"A" + slot`` messages from the
+    parent free a shared-memory slot. Replies are batched: one ``send_bytes`` carries several
+    records ``tag (1 byte) + length (8 bytes, little endian) + payload``, flushed at
+    :data:`FLUSH_BYTES` and at the end of each file, so a small file costs one round trip. With a
+    shared-memory file (``shm_fd``), event arrays go through its slots (record ``b"S"`` + slot +
+    event count; the parent copies the events out and frees the slot), which avoids pushing them
+    through the socket; without it, or for arrays too big for a slot, as ``b"C"`` records.
+    """
+    _quiet()
+    _limit_memory()
+    shm = None
+    if shm_fd is not None:
+        try:
+            import mmap
+
+            shm = mmap.mmap(shm_fd, SLOT_BYTES * N_SLOTS)
+        except (OSError, ValueError):
+            shm = None
+        os.close(shm_fd)
+    free = list(range(N_SLOTS))
+    while True:
+        try:
+            msg = conn.recv_bytes()
+        except (EOFError, OSError):
+            return
+        if msg[:1] == b"A":
+            free.append(msg[1])
+            continue
+        try:
+            req = json.loads(msg.decode())
+            kind, path, chunk = req["kind"], req["path"], int(req["chunk"])
+        except (ValueError, KeyError, TypeError):
+            continue
+        out = _Out(conn)
+        try:
+            decoder = _DECODERS[kind]
+            for item in _batched(decoder(path, max(64, chunk)), max(64, chunk)):
+                if not isinstance(item, np.ndarray):
+                    out.add(b"J", json.dumps(item).encode())
+                    continue
+                item = np.ascontiguousarray(item)
+                if shm is not None and SHM_MIN_BYTES <= item.nbytes <= SLOT_BYTES:
+                    while not free:          # the parent frees slots as it copies them out
+                        out.flush()
+                        ack = conn.recv_bytes()
+                        if ack[:1] == b"A":
+                            free.append(ack[1])
+                    slot = free.pop(0)
+                    off = slot * SLOT_BYTES
+                    shm[off:off + item.nbytes] = memoryview(item.view(np.uint8))
+                    out.add(b"S", struct.pack("<BQ", slot, item.size))
+                    out.flush()
+                else:
+                    out.add(b"C", memoryview(item.view(np.uint8)))
+            out.add(b"J", b'{"end": true}')
+            out.flush()
+        except (KeyboardInterrupt, SystemExit):
+            return
+        except UserError as exc:   # a reader's own diagnosis, passed on word for word
+            try:
+                out.add(b"J", json.dumps({"user_error": str(exc)}).encode())
+                out.flush()
+            except Exception:
+                return
+        except (EOFError, OSError) as exc:
+            if isinstance(exc, OSError) and not isinstance(exc, (BrokenPipeError, ConnectionError)):
+                try:   # a decoder's OSError (a damaged file), not the socket's
+                    out.add(b"J", json.dumps({"error": _describe(exc)}).encode())
+                    out.flush()
+                    continue
+                except Exception:
+                    return
+            return
+        except BaseException as exc:  # noqa: B902 - Rust panics are BaseExceptions
+            try:
+                out.add(b"J", json.dumps({"error": _describe(exc)}).encode())
+                out.flush()
+            except Exception:
+                return
+
+
+#: Flush the reply buffer when it holds this many bytes.
+FLUSH_BYTES = 4 << 20
+
+
+class _Out:
+    def __init__(self, conn):
+        self.conn = conn
+        self.parts: list = []
+        self.size = 0
+
+    def add(self, tag: bytes, payload) -> None:
+        n = len(payload) if not isinstance(payload, memoryview) else payload.nbytes
+        self.parts.append(tag + struct.pack("<Q", n))
+        self.parts.append(payload)
+        self.size += 9 + n
+        if self.size >= FLUSH_BYTES:
+            self.flush()
+
+    def flush(self) -> None:
+        if self.parts:
+            self.conn.send_bytes(b"".join(self.parts))
+            self.parts, self.size = [], 0
+
+
+def _quiet() -> None:
+    fd = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(fd, 1)
+    os.dup2(fd, 2)
+    os.close(fd)
+
+
+def _limit_memory() -> None:
+    try:
+        import resource
+
+        soft, hard = resource.getrlimit(resource.RLIMIT_AS)
+        cap = ADDRESS_SPACE_LIMIT if hard == resource.RLIM_INFINITY else min(ADDRESS_SPACE_LIMIT, hard)
+        if soft == resource.RLIM_INFINITY or soft > cap:
+            resource.setrlimit(resource.RLIMIT_AS, (cap, hard))
+    except Exception:  # pragma: no cover - best effort
+        pass
+
+
+def _describe(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+    name = type(exc).__name__
+    if isinstance(exc, MemoryError):
+        return "MemoryError: the file's sizes are implausible"
+    return (f"{name}: {text[:200]}" if text else name)
+
+
+def _batched(items, n: int):
+    """Pass dicts through; re-cut event arrays into arrays of exactly ``n`` events (the last one
+    shorter), so that the parent's re-batching has nothing left to copy."""
+    pending, size = [], 0
+    for item in items:
+        if not isinstance(item, np.ndarray):
+            if pending:
+                yield np.concatenate(pending) if len(pending) > 1 else pending[0]
+                pending, size = [], 0
+            yield item
+            continue
+        if not item.size:
+            continue
+        pending.append(item)
+        size += item.size
+        if size >= n:
+            buf = np.concatenate(pending) if len(pending) > 1 else pending[0]
+            k = 0
+            while buf.size - k >= n:
+                yield buf[k:k + n]
+                k += n
+            pending = [buf[k:]] if buf.size > k else []
+            size = buf.size - k
+    if pending:
+        yield np.concatenate(pending) if len(pending) > 1 else pending[0]
+
+
+def _to_events(t, x, y, p) -> np.ndarray:
+    out = np.empty(len(t), dtype=EVENT_DTYPE)
+    out["t"] = t          # uint64 -> int64 wraps: huge values come out negative and are refused
+    out["x"] = x          # int16 -> uint16 wraps: negative values land outside any sensor
+    out["y"] = y
+    out["p"] = p          # uint8 -> int8: anything but 0/1 is refused by the parent
+    return out
+
+
+def _decode_aedat4(path: str, chunk: int):
+    if _aedat is None:
+        raise RuntimeError("the 'aedat' package is not installed (pip install aedat)")
+    decoder = _aedat.Decoder(path)
+    streams = decoder.id_to_stream()
+    info = {str(k): {str(a): (b if isinstance(b, (int, float, str, bool)) else str(b)) for a, b in v.items()}
+            for k, v in streams.items()}
+    yield {"streams": info}
+    ids = sorted(k for k, v in streams.items() if v.get("type") == "events")
+    if not ids:
+        raise ValueError("the file has no event stream")
+    sid = ids[0]
+    for packet in decoder:
+        if packet.get("stream_id") != sid:
+            continue
+        ev = packet.get("events")
+        if ev is None or not len(ev):
+            continue
+        pol = "on" if "on" in ev.dtype.names else "p"
+        yield _to_events(ev["t"], ev["x"], ev["y"], ev[pol])
+
+
+def _decode_prophesee(encoding: str):
+    def decode(path: str, chunk: int):
+        if _Wizard is None:
+            raise RuntimeError("the 'expelliarmus' package is not installed (pip install expelliarmus)")
+        wizard = _Wizard(encoding=encoding, fpath=path, chunk_size=int(chunk), buff_size=EXPELLIARMUS_BUFFER)
+        for arr in wizard.read_chunk():
+            yield _to_events(arr["t"], arr["x"], arr["y"], arr["p"])
+        if not wizard.cargo.events_info.finished:
+            # read_chunk() stops without a word when the C decoder reports an error
+            raise ValueError(f"the {encoding.upper()} decoder stopped before the end of the file "
+                             f"(unknown event type or damaged data)")
+
+    return decode
+
+
+def _selftest(kind: str):
+    """Decoders that misbehave on purpose, so that the tests can check the sandbox itself."""
+    def decode(path: str, chunk: int):
+        if kind == "abort":
+            os.abort()
+        if kind == "hang":
+            import time
+
+            time.sleep(3600)
+        if kind == "panic":  # what a Rust panic looks like from Python: a BaseException
+            raise type("PanicException", (BaseException,), {})("decoder panicked")
+        yield {"hello": True}
+        yield _to_events(np.arange(5), np.zeros(5), np.zeros(5), np.ones(5))
+
+    return decode
+
+
+def _decode_evt3(path: str, chunk: int):
+    """EVT 3.0 with the ``evt3`` package (Rust; matches Prophesee's OpenEB decoder). expelliarmus
+    1.1's EVT3 reader adds 4096 us whenever an EVT_TIME_LOW is smaller than the previous one even
+    after a new EVT_TIME_HIGH, which is what a sensor sends at every 4096-us step, so it is not
+    used for EVT3 (measured: tests/test_io.py::test_evt3_reader_handles_long_gaps_and_time_wrap)."""
+    if _evt3 is None:
+        raise RuntimeError("reading EVT 3.0 needs the 'evt3' package (pip install evt3)")
+    batch_bytes = max(1 << 16, min(64 << 20, int(chunk) * 2))
+    for b in _evt3.decode_file_batches(path, batch_bytes=batch_bytes):
+        if len(b):
+            yield _to_events(b.t, b.x, b.y, b.p)
+
+
+def _decode_hdf5(path: str, chunk: int):
+    from neuromap.events.io import hdf5
+
+    return hdf5.decode(path, chunk)
+
+
+_DECODERS = {
+    "hdf5": _decode_hdf5,
+    "selftest-abort": _selftest("abort"),
+    "selftest-hang": _selftest("hang"),
+    "selftest-panic": _selftest("panic"),
+    "selftest-ok": _selftest("ok"),
+    "aedat4": _decode_aedat4,
+    "dat": _decode_prophesee("dat"),
+    "evt2": _decode_prophesee("evt2"),
+    "evt3": _decode_evt3,
+}

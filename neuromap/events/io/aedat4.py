@@ -1,0 +1,201 @@
+"""AEDAT4 recordings (iniVation DV), decoded by the ``aedat`` package, written by ``dv-processing``.
+
+Reading: the ``aedat`` Rust decoder runs in a sandboxed child process (it can abort the process on
+damaged files, see :mod:`neuromap.events.io._worker`). The first event stream of the file is read (its
+packets in file order); its ``width``/``height`` from the stream info give the sensor size. A
+``neuromapDurationUs`` attribute in the stream's info node (written by :func:`write`) restores the
+recording's duration, and ``neuromapEvents`` (the event count) reveals a file cut at a packet
+boundary.
+
+Writing: ``dv_processing.io.MonoCameraWriter`` with an event-only configuration (LZ4 compression),
+camera name ``neuromap``, resolution = sensor size. dv-processing 2.0 offers no numpy -> EventStore
+conversion, so events are pushed one by one (about 1 M events/s).
+"""
+from __future__ import annotations
+
+import re
+import struct
+from pathlib import Path
+
+from neuromap.errors import UserError
+from neuromap.events import CELEX5_SENSOR, Recording
+from neuromap.events.io import DEFAULT_CHUNK_EVENTS, Format, Source, register
+from neuromap.events.io import _sandbox
+
+MAGIC = b"#!AER-DAT4.0\r\n"
+def _attr_re(key: str):
+    return re.compile(rb'<attr key="' + key.encode() + rb'" type="string">(\d{1,19})</attr>')
+
+
+_DURATION = _attr_re("neuromapDurationUs")
+_COUNT = _attr_re("neuromapEvents")
+#: Events per EventStore handed to the dv-processing writer.
+WRITE_BATCH = 20_000
+
+
+def sniff(head: bytes) -> bool:
+    return head.startswith(MAGIC)
+
+
+def _stored(path: Path):
+    """(duration_us, n_events) that neuromap's writer put in the stream info, or None each."""
+    with open(path, "rb") as f:
+        head = f.read(1 << 20)
+    d, n = _DURATION.search(head), _COUNT.search(head)
+    return (int(d.group(1)) if d else None), (int(n.group(1)) if n else None)
+
+
+_LZ4_MAGIC = b"\x04\x22\x4d\x18"
+
+
+def _header_fields(path: Path):
+    """(compression, dataTablePosition) from the IOHeader, or None when it cannot be read.
+
+    aedat does not expose where the packet table starts; neuromap needs it to tell a file cut at a
+    packet boundary from a complete one. The IOHeader is a flatbuffer table (field 0 compression
+    int32, field 1 dataTablePosition int64); it is read here with bounds checks and nothing else.
+    A damaged header is left to aedat to report."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(len(MAGIC) + 4)
+            (n,) = struct.unpack_from("<i", head, len(MAGIC))
+            if not 8 <= n <= 1 << 20:
+                return None
+            hb = f.read(n)
+        if len(hb) != n:
+            return None
+        (root,) = struct.unpack_from("<I", hb, 0)
+        if not 0 < root <= n - 4:
+            return None
+        vt = root - struct.unpack_from("<i", hb, root)[0]
+        if not 0 <= vt <= n - 4:
+            return None
+        vsize, _ = struct.unpack_from("<HH", hb, vt)
+        nfields = (vsize - 4) // 2
+        if vsize < 4 or vt + vsize > n or nfields < 2:
+            return None
+        offs = struct.unpack_from(f"<{nfields}H", hb, vt + 4)
+        compression = struct.unpack_from("<i", hb, root + offs[0])[0] if offs[0] and root + offs[0] + 4 <= n else 0
+        if not offs[1] or root + offs[1] + 8 > n:
+            return None
+        (table,) = struct.unpack_from("<q", hb, root + offs[1])
+        return compression, table
+    except (struct.error, OSError):
+        return None
+
+
+def _check_complete(path: Path, size: int) -> None:
+    fields = _header_fields(path)
+    if fields is None:
+        return
+    compression, table = fields
+    if table <= 0:          # a recording that was never closed has no packet table
+        return
+    if size < table:
+        raise UserError(f"{path}: truncated AEDAT4 file: it ends at byte {size}, but its packets run to "
+                        f"byte {table}")
+    if compression in (1, 2) and size - table <= 1 << 24:
+        # LZ4: the table is one LZ4 frame; walk its block sizes (not its data) to the end mark
+        with open(path, "rb") as f:
+            f.seek(table)
+            frame = f.read()
+        if frame[:4] == _LZ4_MAGIC and len(frame) >= 7 and _lz4_frame_end(frame) != len(frame):
+            raise UserError(f"{path}: truncated or damaged AEDAT4 file: its packet table (at byte {table}) "
+                            f"does not end where the file does")
+
+
+def _lz4_frame_end(frame: bytes):
+    """Offset just past an LZ4 frame (magic, FLG, BD, [content size], HC, blocks, end mark,
+    [content checksum]), or None when the frame is cut short."""
+    flg = frame[4]
+    pos = 7 + (8 if flg & 0x08 else 0)
+    block_checksum = 4 if flg & 0x10 else 0
+    while True:
+        if pos + 4 > len(frame):
+            return None
+        (size,) = struct.unpack_from("<I", frame, pos)
+        pos += 4
+        if size == 0:
+            return pos + (4 if flg & 0x04 else 0)
+        pos += (size & 0x7FFFFFFF) + block_checksum
+
+
+def open_aedat4(path: Path) -> Source:
+    size = path.stat().st_size
+    if size < len(MAGIC) + 4:
+        raise UserError(f"{path}: truncated AEDAT4 file ({size} bytes)")
+    _check_complete(path, size)
+    gen = _sandbox.stream("aedat4", path, DEFAULT_CHUNK_EVENTS, source=str(path), label="AEDAT4")
+    try:
+        first = next(gen)
+    except StopIteration:
+        raise UserError(f"{path}: the AEDAT4 decoder returned nothing") from None
+    if not isinstance(first, dict) or "streams" not in first:
+        gen.close()
+        raise UserError(f"{path}: internal: AEDAT4 decoder sent no stream table")
+    streams = first["streams"]
+    events = [(int(k), v) for k, v in streams.items() if v.get("type") == "events"]
+    if not events:
+        gen.close()
+        raise UserError(f"{path}: the AEDAT4 file has no event stream (streams: "
+                        f"{', '.join(sorted({v.get('type', '?') for v in streams.values()})) or 'none'})")
+    sid, info = min(events)
+    try:
+        sensor, from_file = (int(info["width"]), int(info["height"])), True
+    except (KeyError, TypeError, ValueError):
+        sensor, from_file = CELEX5_SENSOR, False
+    duration, count = _stored(path)
+
+    def chunks(n: int):
+        for item in gen:
+            if not isinstance(item, dict):
+                yield item
+
+    return Source("aedat4", path, sensor, chunks, sensor_from_file=from_file, duration_us=duration,
+                  meta={"source": str(path), "encoding": "aedat4", "stream_id": sid}, close=gen.close,
+                  n_events_stored=count)
+
+
+def _dv():
+    try:
+        import dv_processing as dv
+    except ImportError:  # pragma: no cover
+        raise UserError("writing AEDAT4 needs the dv-processing package (pip install dv-processing)") from None
+    return dv
+
+
+def _writer(path: Path, sensor_size, duration_us, n_events=None):
+    dv = _dv()
+    cfg = dv.io.MonoCameraWriter.EventOnlyConfig("neuromap", (int(sensor_size[0]), int(sensor_size[1])))
+    if duration_us is not None:
+        cfg.addStreamMetadata("events", ("neuromapDurationUs", str(int(duration_us))))
+    if n_events is not None:
+        cfg.addStreamMetadata("events", ("neuromapEvents", str(int(n_events))))
+    return dv, dv.io.MonoCameraWriter(str(path), cfg)
+
+
+def _push(dv, writer, ev) -> None:
+    for i in range(0, ev.size, WRITE_BATCH):
+        part = ev[i:i + WRITE_BATCH]
+        store = dv.EventStore()
+        push = store.push_back
+        for t, x, y, p in zip(part["t"].tolist(), part["x"].tolist(), part["y"].tolist(), part["p"].tolist()):
+            push(t, x, y, p == 1)
+        writer.writeEvents(store)
+
+
+def write(rec: Recording, path: Path) -> None:
+    write_stream(path, [rec.events], rec.sensor_size, rec.duration_us, n_events=len(rec))
+
+
+def write_stream(path: Path, chunks, sensor_size, duration_us, n_events=None) -> None:
+    dv, writer = _writer(path, sensor_size, duration_us, n_events)
+    try:
+        for ch in chunks:
+            _push(dv, writer, ch)
+    finally:
+        del writer  # closes the file (flushes the writer thread and writes the index table)
+
+
+register(Format("aedat4", (".aedat4",), open_aedat4, write, sniff=sniff, write_stream=write_stream,
+                description="AEDAT 4.0 (#!AER-DAT4.0)"))

@@ -1,0 +1,136 @@
+"""``.csv`` recordings: header ``t,x,y,p`` (t in microseconds, p 0/1 or -1/+1).
+
+An optional first comment line ``# sensor_size=W,H duration_us=D events=N`` carries the geometry,
+the duration and the event count (so that a file cut at a line end is caught); without it the
+sensor is taken to be the CeleX-5's 1280x800. Columns may come in any order; other columns
+are ignored. Read with pandas' C parser, ``chunksize`` rows at a time.
+"""
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from neuromap.errors import UserError
+from neuromap.events import CELEX5_SENSOR, Recording
+from neuromap.events.io import Format, Source, register, to_events
+
+_META = re.compile(r"#\s*sensor_size=(\d+),(\d+)(?:\s+duration_us=(\d+))?(?:\s+events=(\d+))?")
+FIELDS = ("t", "x", "y", "p")
+
+
+def sniff(head: bytes) -> bool:
+    """Text (UTF-8, no NUL bytes) whose first line is a comment or holds a comma."""
+    if b"\x00" in head:
+        return False
+    try:
+        text = head.decode("utf-8")
+    except UnicodeDecodeError as exc:  # a multi-byte character cut at the end of the head is fine
+        if exc.start < len(head) - 4:
+            return False
+        text = head[:exc.start].decode("utf-8")
+    first = text.lstrip("\ufeff").lstrip().split("\n", 1)[0]
+    return first.startswith("#") or "," in first
+
+
+def _first_line(path: Path) -> str:
+    try:
+        with open(path, "rb") as f:
+            raw = f.readline(4096)
+        return raw.decode("utf-8").lstrip("\ufeff")
+    except UnicodeDecodeError:
+        raise UserError(f"{path}: not a UTF-8 text CSV file") from None
+
+
+def _reader(path: Path, n: int):
+    try:
+        return pd.read_csv(path, comment="#", skipinitialspace=True, chunksize=n, encoding="utf-8",
+                           engine="c", low_memory=False)
+    except pd.errors.EmptyDataError:
+        raise UserError(f"{path}: empty CSV file (expected header t,x,y,p)") from None
+
+
+def _chunks(path: Path, n: int):
+    row = 0
+    try:
+        reader = _reader(path, n)
+        with reader:
+            for df in reader:
+                df.columns = [str(c).strip().lstrip("\ufeff") for c in df.columns]
+                if row == 0:
+                    missing = [c for c in FIELDS if c not in df.columns]
+                    if missing:
+                        got = ",".join(df.columns[:6])
+                        raise UserError(f"{path}: CSV header must name columns t,x,y,p "
+                                        f"(missing {','.join(missing)}; got {got})")
+                cols = []
+                for c in FIELDS:
+                    col = df[c]
+                    if col.dtype.kind not in "biuf":
+                        num = pd.to_numeric(col, errors="coerce")
+                        bad = num.isna().to_numpy()
+                        if bad.any():
+                            i = int(np.argmax(bad))
+                            v = col.iloc[i]
+                            what = "missing value" if pd.isna(v) else f"non-numeric value {str(v)[:40]!r}"
+                            raise UserError(f"{path}: {what} in column {c} at data row {row + i + 1}")
+                        col = num
+                    a = col.to_numpy()
+                    if a.dtype.kind == "f":
+                        bad = ~np.isfinite(a) | (np.abs(np.nan_to_num(a)) > 2.0 ** 62)
+                        if bad.any():
+                            i = int(np.argmax(bad))
+                            what = "missing value" if np.isnan(a[i]) else f"value {a[i]!r} out of range"
+                            raise UserError(f"{path}: {what} in column {c} at data row {row + i + 1}")
+                    elif a.dtype.kind == "u" and a.size and int(a.max()) > 2 ** 62:
+                        raise UserError(f"{path}: value out of range in column {c}")
+                    cols.append(a)
+                yield to_events(*cols, source=f"{path} (rows {row + 1}..{row + len(df)})")
+                row += len(df)
+    except pd.errors.EmptyDataError:
+        raise UserError(f"{path}: empty CSV file (expected header t,x,y,p)") from None
+    except (pd.errors.ParserError, UnicodeDecodeError) as exc:
+        raise UserError(f"{path}: malformed CSV ({str(exc).strip().splitlines()[0][:160]})") from None
+
+
+def open_csv(path: Path) -> Source:
+    first = _first_line(path)
+    sensor, duration, from_file = CELEX5_SENSOR, None, False
+    m = _META.match(first)
+    if m:
+        sensor, from_file = (int(m.group(1)), int(m.group(2))), True
+        duration = int(m.group(3)) if m.group(3) else None
+    count = int(m.group(4)) if m and m.group(4) else None
+    return Source("csv", path, sensor, lambda n: _chunks(path, n), sensor_from_file=from_file,
+                  duration_us=duration, meta={"source": str(path)}, n_events_stored=count)
+
+
+def _header(sensor_size, duration_us, n_events=None) -> str:
+    d = f" duration_us={int(duration_us)}" if duration_us is not None else ""
+    c = f" events={int(n_events)}" if n_events is not None else ""
+    return f"# sensor_size={sensor_size[0]},{sensor_size[1]}{d}{c}\nt,x,y,p\n"
+
+
+def _write_rows(f, ev: np.ndarray) -> None:
+    for i in range(0, ev.size, 1 << 20):   # pandas' writer, in 1 M-row pieces (bounded memory)
+        part = ev[i:i + (1 << 20)]
+        pd.DataFrame({k: part[k] for k in FIELDS}).to_csv(f, header=False, index=False, lineterminator="\n")
+
+
+def write(rec: Recording, path: Path) -> None:
+    with open(path, "w", encoding="utf-8", newline="") as f:
+        f.write(_header(rec.sensor_size, rec.duration_us, len(rec)))
+        _write_rows(f, rec.events)
+
+
+def write_stream(path: Path, chunks, sensor_size, duration_us) -> None:
+    with open(path, "w", encoding="utf-8", newline="") as f:
+        f.write(_header(sensor_size, duration_us))
+        for ch in chunks:
+            _write_rows(f, ch)
+
+
+register(Format("csv", (".csv",), open_csv, write, sniff=sniff, write_stream=write_stream,
+                description="CSV text with a t,x,y,p header"))

@@ -1,0 +1,177 @@
+"""``.npz`` recordings: 1-D arrays ``t`` (int64 us), ``x``, ``y`` (uint16), ``p`` (int8 or
+bool, 0/1 or -1/+1), optional ``sensor_size`` = [width, height] and ``duration_us``.
+
+Chunked reading streams the four ``.npy`` members of the zip side by side (the npy header is read
+with :mod:`numpy.lib.format`, then ``chunk`` elements at a time), so a compressed or stored npz of
+any size is read in bounded memory; :func:`numpy.load` is not used for the event arrays because
+it inflates a whole member at once. Without ``sensor_size`` the CeleX-5's 1280x800 is assumed.
+"""
+from __future__ import annotations
+
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from neuromap.errors import UserError
+from neuromap.events import CELEX5_SENSOR, Recording, make_events
+from neuromap.events.io import Format, Source, register, to_events
+
+FIELDS = ("t", "x", "y", "p")
+_MAX_HEADER = 1 << 16
+
+
+def sniff(head: bytes) -> bool:
+    return head[:4] in (b"PK\x03\x04", b"PK\x05\x06")
+
+
+class _Member:
+    """One ``.npy`` member of an open zip, read sequentially."""
+
+    def __init__(self, zf: zipfile.ZipFile, name: str, path: Path):
+        self.name = name
+        self.f = zf.open(name + ".npy")
+        try:
+            version = np.lib.format.read_magic(self.f)
+            if version == (1, 0):
+                shape, fortran, dtype = np.lib.format.read_array_header_1_0(self.f, max_header_size=_MAX_HEADER)
+            elif version in ((2, 0), (3, 0)):
+                shape, fortran, dtype = np.lib.format.read_array_header_2_0(self.f, max_header_size=_MAX_HEADER)
+            else:
+                raise UserError(f"{path}: member {name}.npy has unsupported npy version {version}")
+        except UserError:
+            self.f.close()
+            raise
+        except Exception as exc:
+            self.f.close()
+            raise UserError(f"{path}: member {name}.npy has no valid npy header ({type(exc).__name__})") from None
+        if dtype.hasobject or dtype.kind not in "biuf" or dtype.fields is not None:
+            self.f.close()
+            raise UserError(f"{path}: array {name!r} must hold numbers, got dtype {dtype}")
+        self.shape, self.dtype = shape, dtype
+        self.path = path
+
+    def read(self, n: int) -> np.ndarray:
+        want = n * self.dtype.itemsize
+        data = self.f.read(want)
+        if len(data) != want:
+            raise UserError(f"{self.path}: array {self.name!r} is truncated (file cut short)")
+        return np.frombuffer(data, dtype=self.dtype)
+
+    def finish(self) -> None:
+        """Read to the end, so that zipfile checks the member's CRC; refuse trailing bytes."""
+        if self.f.read(1):
+            raise UserError(f"{self.path}: array {self.name!r} has trailing bytes after its data")
+        self.f.close()
+
+    def close(self) -> None:
+        try:
+            self.f.close()
+        except Exception:
+            pass
+
+
+def _small(zf: zipfile.ZipFile, name: str, path: Path):
+    with zf.open(name + ".npy") as f:
+        arr = np.lib.format.read_array(f, allow_pickle=False, max_header_size=_MAX_HEADER)
+    if arr.dtype.kind not in "biuf" or arr.size > 16:
+        raise UserError(f"{path}: {name} must be a small numeric array")
+    return arr
+
+
+def _describe(zf: zipfile.ZipFile, path: Path):
+    names = {n[:-4] for n in zf.namelist() if n.endswith(".npy")}
+    missing = [k for k in FIELDS if k not in names]
+    if missing:
+        raise UserError(f"{path}: npz recording lacks array(s) {', '.join(missing)}")
+    sensor, from_file = CELEX5_SENSOR, False
+    if "sensor_size" in names:
+        s = _small(zf, "sensor_size", path).ravel()
+        if s.size != 2:
+            raise UserError(f"{path}: sensor_size must hold [width, height]")
+        sensor, from_file = (int(s[0]), int(s[1])), True
+    duration = None
+    if "duration_us" in names:
+        d = _small(zf, "duration_us", path).ravel()
+        if d.size != 1:
+            raise UserError(f"{path}: duration_us must be one number")
+        duration = int(d[0])
+        if duration < 0:
+            raise UserError(f"{path}: duration_us is negative")
+    return sensor, from_file, duration
+
+
+def _open_members(zf, path):
+    members = []
+    try:
+        for k in FIELDS:
+            members.append(_Member(zf, k, path))
+    except BaseException:
+        for m in members:
+            m.close()
+        raise
+    shapes = {m.name: m.shape for m in members}
+    if any(len(s) != 1 for s in shapes.values()):
+        bad = next(k for k, s in shapes.items() if len(s) != 1)
+        for m in members:
+            m.close()
+        raise UserError(f"{path}: field {bad!r} must be 1-D, got shape {shapes[bad]}")
+    if len({s[0] for s in shapes.values()}) != 1:
+        for m in members:
+            m.close()
+        raise UserError(f"{path}: fields t, x, y, p have different lengths "
+                        f"{sorted({s[0] for s in shapes.values()})}")
+    return members
+
+
+def open_npz(path: Path) -> Source:
+    with zipfile.ZipFile(path) as zf:
+        sensor, from_file, duration = _describe(zf, path)
+
+    def chunks(n: int):
+        with zipfile.ZipFile(path) as zf:
+            members = _open_members(zf, path)
+            try:
+                total = members[0].shape[0]
+                done = 0
+                while done < total:
+                    k = min(n, total - done)
+                    cols = [m.read(k) for m in members]
+                    yield to_events(*cols, source=str(path))
+                    done += k
+                for m in members:
+                    m.finish()
+            finally:
+                for m in members:
+                    m.close()
+
+    def quick():
+        with zipfile.ZipFile(path) as zf:
+            members = _open_members(zf, path)
+            try:
+                t = members[0]
+                total = t.shape[0]
+                if total == 0:
+                    return {"n_events": 0, "t_first": None, "t_last": None}
+                first = int(make_events(t.read(1), *[m.read(1) for m in members[1:]], source=str(path))["t"][0])
+                if total > 1:
+                    # forward seek: zipfile inflates and discards, memory stays bounded
+                    t.f.seek((total - 2) * t.dtype.itemsize, 1)
+                last = first if total == 1 else int(make_events(t.read(1), [0], [0], [0], source=str(path))["t"][0])
+                return {"n_events": total, "t_first": first, "t_last": last}
+            finally:
+                for m in members:
+                    m.close()
+
+    return Source("npz", path, sensor, chunks, sensor_from_file=from_file, duration_us=duration,
+                  meta={"source": str(path)}, quick=quick)
+
+
+def write(rec: Recording, path: Path) -> None:
+    with open(path, "wb") as f:
+        np.savez_compressed(f, t=rec.events["t"], x=rec.events["x"], y=rec.events["y"], p=rec.events["p"],
+                            sensor_size=np.array(rec.sensor_size, dtype=np.int64),
+                            duration_us=np.int64(rec.duration_us))
+
+
+register(Format("npz", (".npz",), open_npz, write, sniff=sniff, description="numpy .npz (zip) archive"))

@@ -1,0 +1,817 @@
+r"""Every Lava ``Process`` and ``ProcessModel`` of neuromap, in one module.
+
+Lava's compiler executes every ``.py`` file in the folder of a Process class, once per module of
+the package, for every process it compiles (measured: 4 files here meant 20 executions per
+process and ~0.4 s per network), so the processes live in this single file.
+
+**Input and output**: a streaming frame source, a bit unpacker and a spike sink.
+
+``FrameSource`` sends frame k at Lava time step k + 1 (Lava counts steps from 1) and, on a second
+port, the leg label of that frame (0 = none). Frames come from an array (a ``np.memmap`` works)
+or from any iterable yielding one frame per step (e.g. a generator that bins events lazily), so a
+recording is never materialised as a whole. After the last frame it sends empty frames.
+``PackedFrameSource`` sends each frame as ``np.packbits`` of its flat bits (1 bit per pixel in
+``uint8``), which is what makes 600x600 frames cheap to move between Lava processes;
+``BitUnpack`` turns such a message back into the binary image (for Lava's own connections).
+
+``SpikeSink`` records its input of every step, streamed into an ``.npy`` file (or, for small
+tests, into its ``data`` Var).
+
+**Andpool and Orpool as logic** (the CMOS-logic reading of the paper's Andpool).
+
+For a binary image :math:`I\in\{0,1\}^{H\times W}` and block b (non-overlapping, stride b, a
+ragged border dropped), exactly :func:`neuromap.pooling.andpool` / :func:`~neuromap.pooling.orpool`:
+
+.. math::
+
+    \mathrm{AndPool}_b(I)[i,j] = \bigwedge_{u,v<b} I[bi+u,\,bj+v], \qquad
+    \mathrm{OrPool}_b(I)[i,j] = \bigvee_{u,v<b} I[bi+u,\,bj+v]
+
+computed in the same time step the image arrives (no delay). Input: the image ``in_shape``
+(``bool``/0-1), or with ``packed=True`` its ``np.packbits`` (``uint8``, from
+``PackedFrameSource``). Output: the pooled image ``(H//b, W//b)``, or flat ``((H//b)*(W//b),)``
+with ``flat=True`` (ready for ``Dense``).
+
+The same operation as neurons (one neuron per block, unit weights, threshold just under b*b for
+AND, just over 0 for OR) is built from Lava's own ``Sparse`` and ``LIF`` in
+:func:`neuromap.snn.lava_float.pool` (``realization="neurons"``).
+
+**Neurons**: the paper's conductance LIF, and Loihi's CUBA LIF with a refractory period.
+
+``CondLIF`` (``floating_pt``) is :mod:`neuromap.snn.reference` step for step. With drive
+:math:`a[k]` arriving on ``a_in`` (the synaptic sum :math:`W s` of the frame this step stands
+for), in this order:
+
+1. :math:`g \leftarrow g\,(1 - \Delta t/\tau_{g_e}) + a[k]`
+2. if refractory (:math:`r > 0`): :math:`V \leftarrow V_{reset}`, :math:`r \leftarrow r - 1`;
+   else :math:`V \leftarrow V + \frac{\Delta t}{\tau}\big((V_{rest} - V) + g\,(V_{exc} - V)\big)`
+3. spike iff not refractory and :math:`V \ge V_{thresh}`; then :math:`V \leftarrow V_{reset}`,
+   :math:`r \leftarrow n_{ref}`.
+
+``RefractoryLIF`` extends Lava's ``LIF`` (current-based, Loihi's neuron) with Loihi's refractory
+delay. ``fixed_pt`` extends Lava's bit-accurate ``PyLifModelBitAcc`` (24-bit u and v, 12-bit
+decays, ``u <- u (4096 - du - 1) >> 12 + (a_in << 6)``, ``v <- v (4096 - dv) >> 12 + u + bias``,
+spike iff ``v > vth << 6``, ``v <- 0``); ``floating_pt`` extends Lava's float LIF (``u <- u (1 -
+du) + a``, ``v <- v (1 - dv) + u + bias``, spike iff ``v > vth``). In both, during the
+``refractory_period`` steps after a spike ``v`` is held at 0 while ``u`` keeps integrating (the
+reference's g does the same), so the earliest next spike is ``refractory_period + 1`` steps later.
+
+Each neuron also sends its state every step on trace ports (``v_out``, ``g_out`` for ``CondLIF``;
+``u_out``, ``v_out`` for ``RefractoryLIF``), to be recorded by a file-backed ``SpikeSink``: reading
+a ``Monitor`` back goes through Lava's Var channels one value per message. Unconnected, they cost
+nothing.
+
+Both take ``start``: the neuron stays idle (state untouched, no spikes) for the first ``start``
+Lava steps, the time the pipeline in front of it needs to deliver the first frame (Lava's
+``Dense`` and ``Sparse`` send on step t what they received on step t - 1). This keeps a carried-over
+state exact when a run continues a previous one.
+
+**Learning** inside the network: Algorithm 1 as a plastic connection (float), and a Loihi-style
+learning neuron whose third factor is the leg label (fixed point, for Lava's learning engine).
+
+``Alg1Dense`` (``floating_pt``) is a dense connection ``a = W s`` (sent one step later, like
+Lava's ``Dense``) that also receives the leg label L of the frame on ``label_in`` and then applies
+the paper's Algorithm 1 to its own weights, exactly as :func:`neuromap.snn.reference.update_weights`
+(after the drive of that frame was computed with the old weights): if any pixel of s is lit and
+L > 0, with :math:`t = (k_0 + k)\,\Delta t` (k the frame index, :math:`k_0` = ``step0``),
+
+.. math::
+
+    p = \omega e^{-\alpha t},\quad m = \sigma e^{-\beta t},\qquad
+    W_L[s=1] \mathrel{+}= p,\quad W_L[s=0] \mathrel{-}= m,\qquad W \leftarrow \mathrm{clip}(W, w_{min}, w_{max}).
+
+``LabelLIF`` (``fixed_pt``) is Lava's ``LearningLIF`` (Loihi's integer CUBA neuron with the
+learning ports) plus the refractory delay of ``RefractoryLIF``.
+Its third-factor input is the leg label L of the frame that the plastic ``LearningDense`` in
+front of it receives in the same step (1..n, 0 = none). It sends the learning engine, every step,
+``y2[j] = round(Y_p e^{-\alpha t})`` and ``y3[j] = round(Y_m e^{-\beta t})`` for j = L - 1 and 0
+for the others (7-bit traces, ``Y_p, Y_m <= 127``; t = (k0 + k) dt), and a back-propagating
+spike on ``s_out_bap`` for that neuron. The weight rule of the connection, in Lava's rule language (third factor in y2, y3),
+
+    dw = C_p * x0 * y2 + C_m * x0 * y3 - C_m * u0 * y3
+
+is then Algorithm 1 with p and m quantized to 7 bits of their decay and the constants ``C_p``,
+``C_m`` to Loihi's mantissa/exponent form (see :mod:`neuromap.snn.lava_fixed`).
+"""
+from __future__ import annotations
+
+import neuromap._compat  # noqa: F401  (before lava)
+
+import typing as ty
+
+import numpy as np
+from lava.magma.core.decorator import implements, requires, tag
+from lava.magma.core.model.py.connection import LearningConnectionModelBitApproximate
+from lava.magma.core.model.py.model import PyLoihiProcessModel
+from lava.magma.core.model.py.neuron import LearningNeuronModelFixed
+from lava.magma.core.model.py.ports import PyInPort, PyOutPort
+from lava.magma.core.model.py.type import LavaPyType
+from lava.magma.core.process.ports.ports import InPort, OutPort
+from lava.magma.core.process.process import AbstractProcess
+from lava.magma.core.process.variable import Var
+from lava.magma.core.resources import CPU
+from lava.magma.core.sync.protocols.loihi_protocol import LoihiProtocol
+from lava.proc.dense.models import AbstractPyDenseModelBitAcc, PyLearningDenseModelBitApproximate
+from lava.proc.dense.process import LearningDense
+from lava.proc.lif.models import AbstractPyLifModelFixed, AbstractPyLifModelFloat, PyLifModelBitAcc
+from lava.proc.lif.process import LIF, LearningLIF
+
+
+# =============================================================================================
+# Input and output
+# =============================================================================================
+
+def _packed_size(shape: ty.Tuple[int, ...]) -> int:
+    """Bytes of a packed binary frame of ``shape``."""
+    return (int(np.prod(shape)) + 7) // 8
+
+
+class FrameSource(AbstractProcess):
+    """Stream binary frames (and leg labels) into a network, one frame per time step.
+
+    Parameters
+    ----------
+    shape : shape of one frame (e.g. ``(3600,)`` or ``(600, 600)``).
+    frames : array ``(T, *shape)`` or an iterable of frames (anything reshapeable to ``shape``).
+    num_frames : how many frames to send (defaults to ``len(frames)``); afterwards empty frames.
+    labels : optional ``(T,)`` ints, sent on ``label_out`` (0 = none).
+    gate_labels : send label 0 on frames with no lit pixel (Algorithm 1 only learns on lit frames).
+    label_width : the label port's size; the label is repeated (e.g. 6 for a learning neuron's
+        third-factor port, which expects one value per neuron).
+    """
+
+    def __init__(self, *, shape: ty.Tuple[int, ...], frames, num_frames: ty.Optional[int] = None,
+                 labels: ty.Optional[np.ndarray] = None, gate_labels: bool = False, label_width: int = 1,
+                 name: ty.Optional[str] = None) -> None:
+        packed = self._PACKED
+        if num_frames is None:
+            num_frames = len(frames)
+        shape = tuple(int(s) for s in shape)
+        super().__init__(shape=shape, frames=frames, num_frames=int(num_frames), labels=labels,
+                         packed=bool(packed), gate_labels=bool(gate_labels), label_width=int(label_width),
+                         name=name)
+        self.s_out = OutPort(shape=(_packed_size(shape),) if packed else shape)
+        self.label_out = OutPort(shape=(int(label_width),))
+        self.sent = Var(shape=(1,), init=0)
+
+    _PACKED = False
+
+
+class _AbstractFrameSourceModel(PyLoihiProcessModel):
+    s_out = None
+    label_out: PyOutPort = LavaPyType(PyOutPort.VEC_DENSE, np.int32, precision=8)
+    sent: np.ndarray = LavaPyType(np.ndarray, np.int64)
+
+    def __init__(self, proc_params):
+        super().__init__(proc_params)
+        self._shape = proc_params["shape"]
+        self._n = proc_params["num_frames"]
+        self._labels = proc_params["labels"]
+        self._packed = proc_params["packed"]
+        self._gate = proc_params["gate_labels"]
+        self._lw = proc_params["label_width"]
+        self._frames = proc_params["frames"]
+        self._iter = None
+        self._empty = np.zeros(self._shape, dtype=bool)
+
+    def _next_frame(self, k: int) -> np.ndarray:
+        if k >= self._n:
+            return self._empty
+        if self._iter is None:
+            self._iter = iter(self._frames)
+        try:
+            f = next(self._iter)
+        except StopIteration:
+            raise ValueError(f"FrameSource: frame source ended after {k} of {self._n} frames") from None
+        f = np.asarray(f)
+        if f.size != self._empty.size:
+            raise ValueError(f"FrameSource: frame {k} has {f.size} pixels, expected {self._empty.size}")
+        return f.reshape(self._shape).astype(bool, copy=False)
+
+    def run_spk(self) -> None:
+        k = self.time_step - 1
+        f = self._next_frame(k)
+        self.s_out.send(np.packbits(f.reshape(-1)) if self._packed else f)
+        lab = 0
+        if self._labels is not None and k < self._n:
+            lab = int(self._labels[k])
+            if self._gate and not f.any():
+                lab = 0
+        self.label_out.send(np.full(self._lw, lab, dtype=np.int32))
+        self.sent[0] = min(k + 1, self._n)
+
+
+@implements(proc=FrameSource, protocol=LoihiProtocol)
+@requires(CPU)
+@tag("floating_pt")
+class PyFrameSourceModelFloat(_AbstractFrameSourceModel):
+    """Float tag: bits as ``bool``; models downstream read them as 0/1."""
+    s_out: PyOutPort = LavaPyType(PyOutPort.VEC_DENSE, bool, precision=1)
+
+
+@implements(proc=FrameSource, protocol=LoihiProtocol)
+@requires(CPU)
+@tag("fixed_pt")
+class PyFrameSourceModelFixed(_AbstractFrameSourceModel):
+    """Fixed tag: same bits (binary spikes are the same in both tags)."""
+    s_out: PyOutPort = LavaPyType(PyOutPort.VEC_DENSE, bool, precision=1)
+
+
+class PackedFrameSource(FrameSource):
+    """``FrameSource`` that sends ``np.packbits`` of each flat frame (``uint8`` messages of
+    ``_packed_size(shape)`` bytes: 45,000 for a 600x600 frame instead of 360,000)."""
+
+    _PACKED = True
+
+
+class _AbstractPackedSourceModel(_AbstractFrameSourceModel):
+    s_out: PyOutPort = LavaPyType(PyOutPort.VEC_DENSE, np.uint8, precision=8)
+
+
+@implements(proc=PackedFrameSource, protocol=LoihiProtocol)
+@requires(CPU)
+@tag("floating_pt")
+class PyPackedFrameSourceModelFloat(_AbstractPackedSourceModel):
+    pass
+
+
+@implements(proc=PackedFrameSource, protocol=LoihiProtocol)
+@requires(CPU)
+@tag("fixed_pt")
+class PyPackedFrameSourceModelFixed(_AbstractPackedSourceModel):
+    pass
+
+
+class BitUnpack(AbstractProcess):
+    """Packed bits (``uint8``, ``_packed_size(shape)``) -> binary image of ``shape``, same step.
+
+    ``out_shape`` lets the image leave in another layout with the same number of pixels (e.g.
+    ``(H, W, 1)`` for Lava's ``Conv``)."""
+
+    def __init__(self, *, shape: ty.Tuple[int, ...], out_shape: ty.Optional[ty.Tuple[int, ...]] = None,
+                 name: ty.Optional[str] = None) -> None:
+        shape = tuple(int(s) for s in shape)
+        out_shape = tuple(int(s) for s in (out_shape or shape))
+        if int(np.prod(out_shape)) != int(np.prod(shape)):
+            raise ValueError(f"BitUnpack: out_shape {out_shape} does not hold {shape}")
+        super().__init__(shape=shape, out_shape=out_shape, name=name)
+        self.s_in = InPort(shape=(_packed_size(shape),))
+        self.s_out = OutPort(shape=out_shape)
+
+
+class _AbstractBitUnpackModel(PyLoihiProcessModel):
+    s_in: PyInPort = LavaPyType(PyInPort.VEC_DENSE, np.uint8, precision=8)
+    s_out = None
+
+    def __init__(self, proc_params):
+        super().__init__(proc_params)
+        self._n = int(np.prod(proc_params["shape"]))
+        self._out_shape = proc_params["out_shape"]
+
+    def run_spk(self) -> None:
+        b = np.asarray(self.s_in.recv()).astype(np.uint8)
+        self.s_out.send(np.unpackbits(b, count=self._n).reshape(self._out_shape))
+
+
+@implements(proc=BitUnpack, protocol=LoihiProtocol)
+@requires(CPU)
+@tag("floating_pt")
+class PyBitUnpackModelFloat(_AbstractBitUnpackModel):
+    s_out: PyOutPort = LavaPyType(PyOutPort.VEC_DENSE, np.int8, precision=1)
+
+
+@implements(proc=BitUnpack, protocol=LoihiProtocol)
+@requires(CPU)
+@tag("fixed_pt")
+class PyBitUnpackModelFixed(_AbstractBitUnpackModel):
+    s_out: PyOutPort = LavaPyType(PyOutPort.VEC_DENSE, np.int8, precision=1)
+
+
+class SpikeSink(AbstractProcess):
+    """Record a port every step: row ``time_step - 1`` of ``shape``.
+
+    With ``path`` (recommended) the rows stream into an ``.npy`` file (``np.memmap``, shape
+    ``(buffer,) + shape``, ``dtype``): nothing accumulates in memory and nothing is read back
+    through Lava's Var channels, which move arrays one value per message (measured: ~0.1 ms per
+    value, i.e. minutes for a recording's worth of I10 frames). Without ``path`` the rows go to
+    the Var ``data`` (``shape + (buffer,)``, ``int8``), read with ``data.get()``."""
+
+    def __init__(self, *, shape: ty.Tuple[int, ...], buffer: int, path: ty.Optional[str] = None,
+                 dtype: str = "int8", name: ty.Optional[str] = None) -> None:
+        shape = tuple(int(s) for s in shape)
+        super().__init__(shape=shape, buffer=int(buffer), path=None if path is None else str(path),
+                         dtype=str(dtype), name=name)
+        self.a_in = InPort(shape=shape)
+        dshape = (1,) if path is not None else shape + (int(buffer),)
+        self.data = Var(shape=dshape, init=np.zeros(dshape, dtype=np.int8))
+
+
+class _AbstractSpikeSinkModel(PyLoihiProcessModel):
+    a_in = None
+    data: np.ndarray = LavaPyType(np.ndarray, np.int8, precision=1)
+
+    def __init__(self, proc_params):
+        super().__init__(proc_params)
+        self._path = proc_params["path"]
+        self._n = proc_params["buffer"]
+        self._dtype = np.dtype(proc_params["dtype"])
+        self._mm = None
+        if self._path is not None:
+            self._mm = np.lib.format.open_memmap(self._path, mode="w+", dtype=self._dtype,
+                                                 shape=(self._n,) + tuple(proc_params["shape"]))
+
+    def run_spk(self) -> None:
+        x = np.asarray(self.a_in.recv())
+        k = self.time_step - 1
+        if k >= self._n:
+            return
+        if self._mm is not None:
+            self._mm[k] = x if self._dtype.kind == "f" else (x != 0) if self._dtype == np.int8 else x
+            if k == self._n - 1:
+                self._mm.flush()
+        else:
+            self.data[..., k] = x != 0
+
+
+@implements(proc=SpikeSink, protocol=LoihiProtocol)
+@requires(CPU)
+@tag("floating_pt")
+class PySpikeSinkModelFloat(_AbstractSpikeSinkModel):
+    a_in: PyInPort = LavaPyType(PyInPort.VEC_DENSE, float)
+
+
+@implements(proc=SpikeSink, protocol=LoihiProtocol)
+@requires(CPU)
+@tag("fixed_pt")
+class PySpikeSinkModelFixed(_AbstractSpikeSinkModel):
+    a_in: PyInPort = LavaPyType(PyInPort.VEC_DENSE, np.int32, precision=24)
+
+
+# =============================================================================================
+# Andpool and Orpool as logic
+# =============================================================================================
+
+class _BlockPool(AbstractProcess):
+    def __init__(self, *, in_shape: ty.Tuple[int, int], block: int, packed: bool = False,
+                 flat: bool = False, name: ty.Optional[str] = None) -> None:
+        H, W = (int(s) for s in in_shape)
+        b = int(block)
+        if b < 1 or H < b or W < b:
+            raise ValueError(f"{type(self).__name__}: block {b} does not fit an image of {H}x{W}")
+        out_shape = (H // b, W // b)
+        super().__init__(in_shape=(H, W), block=b, packed=bool(packed), flat=bool(flat), name=name)
+        self.out_shape = out_shape
+        self.s_in = InPort(shape=((H * W + 7) // 8,) if packed else (H, W))
+        self.s_out = OutPort(shape=(out_shape[0] * out_shape[1],) if flat else out_shape)
+
+
+class AndPool(_BlockPool):
+    """Block-wise AND (min-pool) of a binary image; see the module docstring."""
+
+
+class OrPool(_BlockPool):
+    """Block-wise OR (max-pool) of a binary image; see the module docstring."""
+
+
+class _AbstractPoolModel(PyLoihiProcessModel):
+    s_in: PyInPort = LavaPyType(PyInPort.VEC_DENSE, np.uint8, precision=8)
+    s_out: PyOutPort = LavaPyType(PyOutPort.VEC_DENSE, bool, precision=1)
+    _all = True
+
+    def __init__(self, proc_params):
+        super().__init__(proc_params)
+        self._H, self._W = proc_params["in_shape"]
+        self._b = proc_params["block"]
+        self._packed = proc_params["packed"]
+        self._flat = proc_params["flat"]
+
+    def run_spk(self) -> None:
+        x = self.s_in.recv()
+        if self._packed:
+            img = np.unpackbits(np.asarray(x, dtype=np.uint8), count=self._H * self._W).reshape(self._H, self._W)
+        else:
+            img = (np.asarray(x).reshape(self._H, self._W) != 0).view(np.uint8)
+        b = self._b
+        h, w = self._H // b, self._W // b
+        red = np.logical_and.reduce if self._all else np.logical_or.reduce
+        # rows of each block first, then columns: ~5x faster than .all(axis=(1, 3)) on 600x600
+        rows = red(img[: h * b, : w * b].reshape(h, b, w * b), axis=1)
+        out = red(rows.reshape(h, w, b), axis=2).astype(bool)
+        self.s_out.send(out.reshape(-1) if self._flat else out)
+
+
+class _AndModel(_AbstractPoolModel):
+    _all = True
+
+
+class _OrModel(_AbstractPoolModel):
+    _all = False
+
+
+@implements(proc=AndPool, protocol=LoihiProtocol)
+@requires(CPU)
+@tag("floating_pt")
+class PyAndPoolModelFloat(_AndModel):
+    """AND pool, float tag (binary in, binary out: the same bits as the fixed tag)."""
+
+
+@implements(proc=AndPool, protocol=LoihiProtocol)
+@requires(CPU)
+@tag("fixed_pt")
+class PyAndPoolModelFixed(_AndModel):
+    """AND pool, fixed tag."""
+
+
+@implements(proc=OrPool, protocol=LoihiProtocol)
+@requires(CPU)
+@tag("floating_pt")
+class PyOrPoolModelFloat(_OrModel):
+    """OR pool, float tag."""
+
+
+@implements(proc=OrPool, protocol=LoihiProtocol)
+@requires(CPU)
+@tag("fixed_pt")
+class PyOrPoolModelFixed(_OrModel):
+    """OR pool, fixed tag."""
+
+
+# =============================================================================================
+# Neurons
+# =============================================================================================
+
+class CondLIF(AbstractProcess):
+    """The paper's conductance-based LIF neuron (see the module docstring for the equations).
+
+    Parameters are SI (seconds, volts); ``refractory_steps`` = round(t_ref / dt). ``v``, ``g``,
+    ``refrac`` give the initial state (defaults: V_rest, 0, 0)."""
+
+    def __init__(self, *, shape: ty.Tuple[int, ...], dt: float, tau: float, tau_ge: float,
+                 v_rest: float, v_exc: float, v_thresh: float, v_reset: float, refractory_steps: int,
+                 v=None, g=None, refrac=None, start: int = 0, name: ty.Optional[str] = None) -> None:
+        super().__init__(shape=shape, dt=float(dt), tau=float(tau), tau_ge=float(tau_ge),
+                         v_rest=float(v_rest), v_exc=float(v_exc), v_thresh=float(v_thresh),
+                         v_reset=float(v_reset), refractory_steps=int(refractory_steps),
+                         start=int(start), name=name)
+        self.a_in = InPort(shape=shape)
+        self.s_out = OutPort(shape=shape)
+        self.v_out = OutPort(shape=shape)
+        self.g_out = OutPort(shape=shape)
+        self.v = Var(shape=shape, init=np.full(shape, v_rest, dtype=float) if v is None else np.asarray(v, float))
+        self.g = Var(shape=shape, init=np.zeros(shape) if g is None else np.asarray(g, float))
+        self.refrac = Var(shape=shape, init=np.zeros(shape, dtype=int) if refrac is None
+                          else np.asarray(refrac, int))
+
+
+@implements(proc=CondLIF, protocol=LoihiProtocol)
+@requires(CPU)
+@tag("floating_pt")
+class PyCondLIFModelFloat(PyLoihiProcessModel):
+    """Forward-Euler conductance LIF in float64, the exact update order of the numpy reference."""
+
+    a_in: PyInPort = LavaPyType(PyInPort.VEC_DENSE, float)
+    s_out: PyOutPort = LavaPyType(PyOutPort.VEC_DENSE, bool, precision=1)
+    v_out: PyOutPort = LavaPyType(PyOutPort.VEC_DENSE, float)
+    g_out: PyOutPort = LavaPyType(PyOutPort.VEC_DENSE, float)
+    v: np.ndarray = LavaPyType(np.ndarray, float)
+    g: np.ndarray = LavaPyType(np.ndarray, float)
+    refrac: np.ndarray = LavaPyType(np.ndarray, int)
+
+    def __init__(self, proc_params):
+        super().__init__(proc_params)
+        p = proc_params
+        self._dt, self._tau, self._tau_ge = p["dt"], p["tau"], p["tau_ge"]
+        self._v_rest, self._v_exc = p["v_rest"], p["v_exc"]
+        self._v_thresh, self._v_reset = p["v_thresh"], p["v_reset"]
+        self._n_ref = p["refractory_steps"]
+        self._start = p["start"]
+
+    def run_spk(self) -> None:
+        drive = self.a_in.recv()
+        if self.time_step <= self._start:
+            self.s_out.send(np.zeros(self.s_out.shape, dtype=bool))
+            self.v_out.send(self.v)
+            self.g_out.send(self.g)
+            return
+        # identical expressions (and order) to neuromap.snn.reference.step
+        g = self.g * (1.0 - self._dt / self._tau_ge)
+        g += drive
+        clamped = self.refrac > 0
+        v = self.v
+        v_new = v + (self._dt / self._tau) * ((self._v_rest - v) + g * (self._v_exc - v))
+        v_new[clamped] = self._v_reset
+        refrac = self.refrac.copy()
+        refrac[clamped] -= 1
+        spikes = (~clamped) & (v_new >= self._v_thresh)
+        v_new[spikes] = self._v_reset
+        refrac[spikes] = self._n_ref
+        self.g[:] = g
+        self.v[:] = v_new
+        self.refrac[:] = refrac
+        self.s_out.send(spikes)
+        self.v_out.send(self.v)
+        self.g_out.send(self.g)
+
+
+class RefractoryLIF(LIF):
+    """Lava's ``LIF`` (Loihi's CUBA neuron) plus Loihi's refractory delay.
+
+    Extra parameters: ``refractory_period`` (steps v is held at 0 after a spike), ``refrac``
+    (initial steps of refractoriness left), ``start`` (idle steps, see the module docstring).
+    All other parameters are those of :class:`lava.proc.lif.process.LIF`."""
+
+    def __init__(self, *, shape: ty.Tuple[int, ...], refractory_period: int = 0, refrac=0,
+                 start: int = 0, **kwargs) -> None:
+        super().__init__(shape=shape, refractory_period=int(refractory_period), start=int(start), **kwargs)
+        self.refrac = Var(shape=shape, init=np.broadcast_to(np.asarray(refrac, dtype=int), shape).copy())
+        self.u_out = OutPort(shape=shape)
+        self.v_out = OutPort(shape=shape)
+
+
+class _RefractoryMixin:
+    """The refractory step shared by the float and fixed models (Loihi semantics)."""
+
+    def _init_refractory(self, proc_params):
+        self._n_ref = int(proc_params["refractory_period"])
+        self._start = int(proc_params["start"])
+
+    def run_spk(self) -> None:
+        a_in = self.a_in.recv()
+        if self.time_step <= self._start:
+            self.s_out.send(np.zeros(self.s_out.shape, dtype=self._spike_dtype))
+            self.u_out.send(self.u)
+            self.v_out.send(self.v)
+            return
+        self._prepare()
+        clamped = self.refrac > 0
+        self.subthr_dynamics(activation_in=a_in)  # u and v integrate (Lava's own code)
+        self.v[clamped] = 0
+        self.refrac[clamped] -= 1
+        spikes = self.spiking_activation() & ~clamped
+        self.v[spikes] = 0
+        self.refrac[spikes] = self._n_ref
+        self.s_out.send(spikes.astype(self._spike_dtype))
+        self.u_out.send(self.u)
+        self.v_out.send(self.v)
+
+
+@implements(proc=RefractoryLIF, protocol=LoihiProtocol)
+@requires(CPU)
+@tag("bit_accurate_loihi", "fixed_pt")
+class PyRefractoryLifModelFixed(_RefractoryMixin, AbstractPyLifModelFixed):
+    """Lava's bit-accurate Loihi LIF with the refractory delay Lava leaves out.
+
+    Built on Lava's ``AbstractPyLifModelFixed`` (its integer ``subthr_dynamics``) with the
+    threshold scaling and spike test of Lava's ``PyLifModelBitAcc`` (Lava forbids subclassing a
+    model that already implements a process, so those two methods are borrowed, not copied)."""
+
+    s_out: PyOutPort = LavaPyType(PyOutPort.VEC_DENSE, np.int32, precision=24)
+    vth: int = LavaPyType(int, np.int32, precision=17)
+    refrac: np.ndarray = LavaPyType(np.ndarray, np.int32, precision=6)
+    u_out: PyOutPort = LavaPyType(PyOutPort.VEC_DENSE, np.int32, precision=24)
+    v_out: PyOutPort = LavaPyType(PyOutPort.VEC_DENSE, np.int32, precision=24)
+    _spike_dtype = np.int32
+    scale_threshold = PyLifModelBitAcc.scale_threshold
+    spiking_activation = PyLifModelBitAcc.spiking_activation
+
+    def __init__(self, proc_params):
+        super().__init__(proc_params)
+        self.effective_vth = 0
+        self._init_refractory(proc_params)
+
+    def _prepare(self):
+        self.scale_bias()
+        if not self.isthrscaled:
+            self.scale_threshold()
+
+
+@implements(proc=RefractoryLIF, protocol=LoihiProtocol)
+@requires(CPU)
+@tag("floating_pt")
+class PyRefractoryLifModelFloat(_RefractoryMixin, AbstractPyLifModelFloat):
+    """Lava's float LIF with the same refractory delay (isolates the CUBA approximation from the
+    integer rounding of the fixed model)."""
+
+    s_out: PyOutPort = LavaPyType(PyOutPort.VEC_DENSE, float)
+    vth: float = LavaPyType(float, float)
+    refrac: np.ndarray = LavaPyType(np.ndarray, int)
+    u_out: PyOutPort = LavaPyType(PyOutPort.VEC_DENSE, float)
+    v_out: PyOutPort = LavaPyType(PyOutPort.VEC_DENSE, float)
+    _spike_dtype = float
+
+    def __init__(self, proc_params):
+        super().__init__(proc_params)
+        self._init_refractory(proc_params)
+
+    def _prepare(self):
+        pass
+
+    def spiking_activation(self):
+        return self.v > self.vth
+
+
+# =============================================================================================
+# Learning
+# =============================================================================================
+
+class Alg1Dense(AbstractProcess):
+    """Dense connection that learns with the paper's Algorithm 1 (see the module docstring).
+
+    ``weights`` (n, N) float; ``omega, alpha, sigma, beta, w_min, w_max, dt`` as in the model;
+    ``step0`` is the global training step of the first frame; ``lead`` is the number of Lava
+    steps before the first frame reaches this process (0 when it comes straight from a source).
+    ``dump_path``/``dump_at``: write the weights to that ``.npy`` file at that time step (Lava's
+    ``weights.get()`` moves them one value per message)."""
+
+    def __init__(self, *, weights: np.ndarray, omega: float, alpha: float, sigma: float, beta: float,
+                 w_min: float, w_max: float, dt: float, step0: int = 0, lead: int = 0,
+                 dump_path: ty.Optional[str] = None, dump_at: int = 0, name: ty.Optional[str] = None) -> None:
+        weights = np.asarray(weights, dtype=float)
+        if weights.ndim != 2:
+            raise ValueError("Alg1Dense: weights must be 2-D (n, N)")
+        super().__init__(omega=float(omega), alpha=float(alpha), sigma=float(sigma), beta=float(beta),
+                         w_min=float(w_min), w_max=float(w_max), dt=float(dt), step0=int(step0),
+                         lead=int(lead), dump_path=dump_path, dump_at=int(dump_at), name=name)
+        n, N = weights.shape
+        self.s_in = InPort(shape=(N,))
+        self.label_in = InPort(shape=(1,))
+        self.a_out = OutPort(shape=(n,))
+        self.weights = Var(shape=(n, N), init=weights)
+        self.a_buff = Var(shape=(n,), init=np.zeros(n))
+        self.n_updates = Var(shape=(1,), init=0)
+
+
+@implements(proc=Alg1Dense, protocol=LoihiProtocol)
+@requires(CPU)
+@tag("floating_pt")
+class PyAlg1DenseModelFloat(PyLoihiProcessModel):
+    """Algorithm 1 in float64, the same expressions as the numpy reference."""
+
+    s_in: PyInPort = LavaPyType(PyInPort.VEC_DENSE, bool, precision=1)
+    label_in: PyInPort = LavaPyType(PyInPort.VEC_DENSE, np.int32, precision=8)
+    a_out: PyOutPort = LavaPyType(PyOutPort.VEC_DENSE, float)
+    weights: np.ndarray = LavaPyType(np.ndarray, float)
+    a_buff: np.ndarray = LavaPyType(np.ndarray, float)
+    n_updates: np.ndarray = LavaPyType(np.ndarray, np.int64)
+
+    def __init__(self, proc_params):
+        super().__init__(proc_params)
+        p = proc_params
+        self._omega, self._alpha, self._sigma, self._beta = p["omega"], p["alpha"], p["sigma"], p["beta"]
+        self._w_min, self._w_max, self._dt = p["w_min"], p["w_max"], p["dt"]
+        self._step0, self._lead = p["step0"], p["lead"]
+        self._dump_path, self._dump_at = p["dump_path"], p["dump_at"]
+
+    def run_spk(self) -> None:
+        self.a_out.send(self.a_buff)
+        s = np.asarray(self.s_in.recv()).astype(bool)
+        label = int(np.asarray(self.label_in.recv()).reshape(-1)[0])
+        lit = np.flatnonzero(s)
+        self.a_buff = self.weights[:, lit].sum(axis=1)
+        k = self.time_step - 1 - self._lead
+        if k >= 0 and lit.size and label > 0:
+            t = (self._step0 + k) * self._dt
+            p = self._omega * np.exp(-self._alpha * t)
+            m = self._sigma * np.exp(-self._beta * t)
+            row = self.weights[label - 1]
+            row += np.where(s, p, -m)
+            np.clip(row, self._w_min, self._w_max, out=row)
+            self.n_updates[0] += 1
+        if self._dump_path is not None and self.time_step == self._dump_at:
+            np.save(self._dump_path, self.weights)
+
+
+class LabelLIF(LearningLIF):
+    """Lava's ``LearningLIF`` with a refractory delay and the leg label as third factor.
+
+    Extra parameters: ``refractory_period``, ``refrac``, ``start`` (as ``RefractoryLIF``);
+    ``alpha``, ``beta``, ``dt``, ``step0``, ``y2_scale``, ``y3_scale`` (the third factor, see the
+    module docstring);
+    ``label_lead`` (Lava steps before the first label arrives, 0 when straight from the source)."""
+
+    def __init__(self, *, shape: ty.Tuple[int, ...], refractory_period: int = 0, refrac=0, start: int = 0,
+                 alpha: float = 0.0, beta: float = 0.0, dt: float = 1.0, step0: int = 0,
+                 y2_scale: int = 127, y3_scale: int = 127, label_lead: int = 0, **kwargs) -> None:
+        for nm, val in (("y2_scale", y2_scale), ("y3_scale", y3_scale)):
+            if not 0 <= int(val) <= 127:
+                raise ValueError(f"LabelLIF: {nm} must be a 7-bit trace value (0..127), got {val}")
+        super().__init__(shape=shape, refractory_period=int(refractory_period), start=int(start),
+                         alpha=float(alpha), beta=float(beta), dt=float(dt), step0=int(step0),
+                         y2_scale=int(y2_scale), y3_scale=int(y3_scale), label_lead=int(label_lead), **kwargs)
+        self.refrac = Var(shape=shape, init=np.broadcast_to(np.asarray(refrac, dtype=int), shape).copy())
+        self.u_out = OutPort(shape=shape)
+        self.v_out = OutPort(shape=shape)
+
+
+@implements(proc=LabelLIF, protocol=LoihiProtocol)
+@requires(CPU)
+@tag("bit_accurate_loihi", "fixed_pt")
+class PyLabelLifModelFixed(LearningNeuronModelFixed, AbstractPyLifModelFixed):
+    """Bit-accurate Loihi LIF (Lava's integer dynamics) + refractory delay + label third factor."""
+
+    s_out: PyOutPort = LavaPyType(PyOutPort.VEC_DENSE, np.int32, precision=24)
+    vth: int = LavaPyType(int, np.int32, precision=17)
+    refrac: np.ndarray = LavaPyType(np.ndarray, np.int32, precision=6)
+    u_out: PyOutPort = LavaPyType(PyOutPort.VEC_DENSE, np.int32, precision=24)
+    v_out: PyOutPort = LavaPyType(PyOutPort.VEC_DENSE, np.int32, precision=24)
+    scale_threshold = PyLifModelBitAcc.scale_threshold
+    spiking_activation = PyLifModelBitAcc.spiking_activation
+
+    def __init__(self, proc_params):
+        super().__init__(proc_params)
+        self.effective_vth = 0
+        p = proc_params
+        self._n_ref = int(p["refractory_period"])
+        self._start = int(p["start"])
+        self._alpha, self._beta, self._dt = p["alpha"], p["beta"], p["dt"]
+        self._step0, self._lead = p["step0"], p["label_lead"]
+        self._y2s, self._y3s = p["y2_scale"], p["y3_scale"]
+        self._n = int(np.prod(p["shape"]))
+
+    def run_spk(self) -> None:
+        a_in = self.a_in.recv()
+        label = int(np.asarray(self.a_third_factor_in.recv()).reshape(-1)[0])
+        bap = np.zeros(self._n, dtype=bool)
+        y2 = np.zeros(self._n, dtype=np.int32)
+        y3 = np.zeros(self._n, dtype=np.int32)
+        k = self.time_step - 1 - self._lead
+        if k >= 0 and 0 < label <= self._n:
+            t = (self._step0 + k) * self._dt
+            bap[label - 1] = True
+            y2[label - 1] = int(round(self._y2s * np.exp(-self._alpha * t)))
+            y3[label - 1] = int(round(self._y3s * np.exp(-self._beta * t)))
+        if self.time_step <= self._start:
+            spikes = np.zeros(self._n, dtype=bool)
+        else:
+            self.scale_bias()
+            if not self.isthrscaled:
+                self.scale_threshold()
+            clamped = self.refrac > 0
+            self.subthr_dynamics(activation_in=a_in)
+            self.v[clamped] = 0
+            self.refrac[clamped] -= 1
+            spikes = self.spiking_activation() & ~clamped
+            self.v[spikes] = 0
+            self.refrac[spikes] = self._n_ref
+        self.y2 = y2
+        self.y3 = y3
+        self.s_out.send(spikes.astype(np.int32))
+        self.s_out_bap.send(bap)
+        self.s_out_y1.send(np.zeros(self._n, dtype=np.int32))
+        self.s_out_y2.send(y2)
+        self.s_out_y3.send(y3)
+        self.u_out.send(self.u)
+        self.v_out.send(self.v)
+
+
+# ---------------------------------------------------------------------------------------------
+# Lava's fixed-point LearningDense model without its N x N temporary
+
+
+
+@implements(proc=LearningDense, protocol=LoihiProtocol)
+@requires(CPU)
+@tag("bit_approximate_loihi", "fixed_pt")
+class PyLearningDenseModelBitApproxFast(LearningConnectionModelBitApproximate, AbstractPyDenseModelBitAcc):
+    """Lava's ``PyLearningDenseModelBitApproximate``, same arithmetic and random streams.
+
+    Lava evaluates the pre-synaptic traces at the pre-synaptic spike times as
+    ``x_traces_history[tx, i].diagonal()``, which builds an N x N temporary (3600 x 3600 int64,
+    ~100 MB, twice per step); this model gathers the same N values directly. Select it with
+    ``Loihi2SimCfg(..., exception_proc_model_map={LearningDense: PyLearningDenseModelBitApproxFast})``.
+    With ``LearningDense(..., dump_path=..., dump_at=...)`` it also writes the weights to that
+    ``.npy`` file after the learning phase of that time step.
+    """
+
+    run_spk = PyLearningDenseModelBitApproximate.run_spk
+
+    def __init__(self, proc_params):
+        super().__init__(proc_params)
+        self.num_weight_bits: int = self.proc_params.get("num_weight_bits", 8)
+        self._dump_path = self.proc_params.get("dump_path")
+        self._dump_at = self.proc_params.get("dump_at", 0)
+
+    def run_lrn(self) -> None:
+        super().run_lrn()
+        if self._dump_path is not None and self.time_step == self._dump_at:
+            np.save(self._dump_path, self.weights)
+
+    def _extract_applier_evaluated_traces(self, x_traces_history, y_traces_history):
+        idx = np.arange(self.tx.shape[0])
+        return {
+            "x1_x0": x_traces_history[self.tx, 0, idx][np.newaxis, :],
+            "x2_x0": x_traces_history[self.tx, 1, idx][np.newaxis, :],
+            "y1_x0": y_traces_history[self.tx, 0].T,
+            "y2_x0": y_traces_history[self.tx, 1].T,
+            "y3_x0": y_traces_history[self.tx, 2].T,
+            "x1_y0": x_traces_history[self.ty, 0],
+            "x2_y0": x_traces_history[self.ty, 1],
+            "y1_y0": y_traces_history[self.ty, 0].diagonal()[:, np.newaxis],
+            "y2_y0": y_traces_history[self.ty, 1].diagonal()[:, np.newaxis],
+            "y3_y0": y_traces_history[self.ty, 2].diagonal()[:, np.newaxis],
+            "x1_u": x_traces_history[-1, 0][np.newaxis, :],
+            "x2_u": x_traces_history[-1, 1][np.newaxis, :],
+            "y1_u": y_traces_history[-1, 0][:, np.newaxis],
+            "y2_u": y_traces_history[-1, 1][:, np.newaxis],
+            "y3_u": y_traces_history[-1, 2][:, np.newaxis],
+        }

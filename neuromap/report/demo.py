@@ -1,0 +1,273 @@
+"""The demo's report: the paper's figures and claims beside what this run measured."""
+from __future__ import annotations
+
+import json
+import platform
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from neuromap.report import figures
+from neuromap.report.page import Report
+
+
+def _json(path) -> dict:
+    return json.loads(Path(path).read_text())
+
+
+def _gait_row(cond_name, gait, be, run_dir) -> dict:
+    s = json.loads((Path(run_dir) / "summary.json").read_text())
+    g = s["gait"]
+    return {"condition": cond_name, "gait": gait, "backend": be, "movements": g["movements"],
+            "hit %": 100 * g["hit_rate"], "false spikes %": 100 * g["false_rate"],
+            "latency median (s)": g["latency_median_s"], "latency max (s)": g["latency_max_s"],
+            "output spikes": s["output_spikes"]}
+
+
+def recording_stats(rec_path: Path, cfg, roi) -> dict:
+    """Events per second and lit 10x10 blocks per frame while a leg moves / while nothing moves."""
+    from neuromap.preprocess import preprocess_path
+    from neuromap.events.truth import load_truth
+
+    truth = load_truth(rec_path)
+    pre = preprocess_path(rec_path, cfg, roi)
+    win = int(round(cfg.dt * 1e6))
+    moving = np.zeros(pre.n_frames, dtype=bool)
+    for m in truth.movements:
+        moving[m["start_us"] // win: m["end_us"] // win + 1] = True
+    lit = pre.i10_lit_per_frame
+    per_mv = [int(lit[m["start_us"] // win: m["end_us"] // win + 1].sum()) for m in truth.movements]
+    return {"events_per_s": pre.n_events / (pre.n_frames * pre.dt),
+            "lit_blocks_moving_mean": float(lit[moving].mean()), "lit_blocks_moving_max": int(lit[moving].max()),
+            "moving_frames_with_1_to_3": float(((lit[moving] >= 1) & (lit[moving] <= 3)).mean()),
+            "lit_blocks_idle_mean": float(lit[~moving].mean()) if (~moving).any() else 0.0,
+            "lit_blocks_idle_max": int(lit[~moving].max()) if (~moving).any() else 0,
+            "lit_blocks_per_movement_min": int(min(per_mv)), "pre": pre, "truth": truth}
+
+
+def _gait_table(conditions, results) -> pd.DataFrame:
+    rows = []
+    for cond in conditions:
+        for (gait, be), run_dir in results[cond.name]["runs"].items():
+            rows.append(_gait_row(cond.name, gait, be, run_dir))
+    return pd.DataFrame(rows)
+
+
+def _training_table(conditions, results) -> pd.DataFrame:
+    rows = []
+    for cond in conditions:
+        t = _json(results[cond.name]["model"] / "training.json")
+        m = _json(results[cond.name]["model"] / "summary.json")
+        rows.append({"condition": cond.name, "noise (Hz/px)": cond.noise_hz,
+                     "centre": "sensor centre" if cond.centre is None else f"{cond.centre[0]},{cond.centre[1]}",
+                     "rotation (deg)": cond.rotation_deg, "auto ROI": ",".join(map(str, m["roi"])),
+                     "converged at loop": t["iterations_to_converge"], "loops run": t["loops"],
+                     "leg-label accuracy %": None if t["label_accuracy"] is None else 100 * t["label_accuracy"]})
+    return pd.DataFrame(rows)
+
+
+def build_report(out_dir, conditions, results, validate_dirs, energy_dirs, *, elapsed_s: float) -> Path:
+    from neuromap.config import load_model
+    from neuromap.task.legs import Priors
+
+    rep = Report("neuromap demo: hexapod gait imitation on Lava, checked and costed", out_dir)
+    default = results[conditions[0].name]
+    cfg = load_model(default["model"])
+    train_stats = {c.name: recording_stats(results[c.name]["paths"]["train"], cfg if c is conditions[0]
+                                           else load_model(results[c.name]["model"]),
+                                           tuple(_json(results[c.name]["model"] / "summary.json")["roi"]))
+                   for c in conditions}
+    gait = _gait_table(conditions, results)
+    training = _training_table(conditions, results)
+
+    rep.text(f"""What this is: the system of Ting, Fang, Lele & Raychowdhury (an "expert" hexapod filmed by a DVS
+camera; 40 ms binary event frames; a 10x10 Andpool to a 60x60 image; six conductance LIF neurons, one per
+leg; a Gaussian leg classifier labels the moving leg during training; a "student" runs one CPG cycle of leg k
+per spike of neuron k), run end to end on neuromap's synthetic recordings. Every number below was measured
+by this run (`neuromap demo`, {elapsed_s:.0f} s on {platform.machine()} with {_ncpu()} cores); the tables are
+also in `tables/*.csv`.""")
+
+    # ---- claims -------------------------------------------------------------------------
+    rep.heading("The paper's claims beside this run")
+    rep.table("claims_gait", _gait_claims(training, gait, train_stats, conditions),
+              "gait claims (energy claims are judged in the energy section)")
+
+    # ---- recording ----------------------------------------------------------------------
+    rep.heading("The synthetic recording")
+    st_rows = [{"condition": n, "events/s": s["events_per_s"], "lit I10 blocks/frame, leg moving (mean)":
+                s["lit_blocks_moving_mean"], "max": s["lit_blocks_moving_max"],
+                "moving frames with 1-3 lit": 100 * s["moving_frames_with_1_to_3"],
+                "lit blocks/frame, idle (mean)": s["lit_blocks_idle_mean"], "idle max": s["lit_blocks_idle_max"],
+                "fewest lit blocks in one movement": s["lit_blocks_per_movement_min"]}
+               for n, s in train_stats.items()]
+    rep.table("recording_statistics", pd.DataFrame(st_rows),
+              "training recordings: DVS events per second, and fully lit 10x10 blocks (I10 pixels) per 40 ms frame")
+    s0 = train_stats[conditions[0].name]
+    try:
+        from neuromap.events.synth.preview import plot_preview
+        from neuromap.events.io import read_recording
+
+        plot_preview(read_recording(default["paths"]["train"]), s0["truth"], rep.figure_path("preview"))
+        rep.figure("preview", "a few 40 ms event frames of the training recording (ON/OFF) and after the 10x10 Andpool, "
+                              "and events per frame with the leg movements shaded")
+    except ImportError:
+        pass
+    figures.lit_pixels(s0["pre"], rep.figure_path("fig5_lit_pixels"), s0["truth"].movements)
+    rep.figure("fig5_lit_pixels", "paper Fig. 5: lit pixels per frame, I0 (600x600 crop) vs I10 (after the 10x10 Andpool)")
+
+    # ---- training -----------------------------------------------------------------------
+    rep.heading("Training (paper Algorithms 1 and 2)")
+    tr = np.load(default["model"] / "training_traces.npz")
+    figures.leg_frames(s0["pre"], tr["labels"], rep.figure_path("fig4_leg_frames"))
+    rep.figure("fig4_leg_frames", "paper Fig. 4: the I10 pixels of each leg (frames labelled with that leg by the "
+                                  "Gaussian classifier)")
+    pri = Priors(np.array(cfg.prior_means), np.array(cfg.prior_widths))
+    figures.priors_theta(tr["theta"], tr["labels"], pri, rep.figure_path("fig8_priors"))
+    rep.figure("fig8_priors", "paper Fig. 8: the fitted Gaussian leg priors and the measured body-to-leg angle theta")
+    from neuromap.snn.reference import SnnRun
+
+    runs = [SnnRun(tr["spikes_first"], tr["v_first"], tr["g_first"]), SnnRun(tr["spikes_last"], tr["v_last"], tr["g_last"])]
+    figures.membrane_raster(runs, cfg, rep.figure_path("fig9_membrane_raster"), neuron=2)
+    rep.figure("fig9_membrane_raster", "paper Fig. 9: membrane potential of neuron 2 and the raster of all six, first "
+                                       "and last training pass")
+    rep.table("training", training, "training per condition (--roi auto; priors fitted from the training recording)")
+
+    # ---- imitation ----------------------------------------------------------------------
+    rep.heading("Imitation: tripod, wave and ripple from video alone")
+    rep.text(f"""Test recordings are made the paper's way: the training recording cut into per-leg pieces,
+reordered, and OR-superimposed where legs move together, each sequence repeated. A movement is *hit*
+when its own neuron spikes between its start and {cfg.dt * 3:.2f} s after its end; every other output spike
+is *false* (`neuromap.task.metrics`). Latency is from the movement's start.""")
+    rep.table("gait_accuracy", gait, "gait accuracy per condition, gait and backend")
+    for g in ("tripod", "wave", "ripple"):
+        src = default["runs"][(g, "numpy")] / "gait.png"
+        shutil.copyfile(src, rep.figure_path(f"gait_{g}"))
+        rep.figure(f"gait_{g}", f"{g}: expert (ground truth) above, student (one CPG cycle per output spike) below")
+
+    # ---- Lava mapping -------------------------------------------------------------------
+    _mapping_section(rep, default)
+    # ---- cross-validation ---------------------------------------------------------------
+    _crossval_section(rep, validate_dirs)
+    # ---- energy -------------------------------------------------------------------------
+    _energy_section(rep, default, results, conditions, energy_dirs)
+    return rep.write("report")
+
+
+def _ncpu() -> int:
+    import os
+
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+
+
+def _gait_claims(training, gait, stats, conditions) -> pd.DataFrame:
+    numpy_rows = gait[gait.backend == "numpy"]
+    worst_hit = numpy_rows["hit %"].min()
+    worst_false = numpy_rows["false spikes %"].max()
+    conv = training["converged at loop"]
+    s0 = stats[conditions[0].name]
+    rows = [
+        {"claim (paper)": "the student synchronises in about ten training iterations (~100-120 s)",
+         "measured": f"converged at loop {', '.join(str(v) for v in conv)} (all conditions)",
+         "verdict": ("fails" if not conv.notna().all() or conv.max() > 10 else
+                     "holds (within 10 loops; faster than the paper: omega lets a neuron learn within its leg's "
+                     "first movements)" if conv.max() < 5 else "holds")},
+        {"claim (paper)": "I10 is sparse: 1-3 lit pixels while one leg moves, noise removed",
+         "measured": f"mean {s0['lit_blocks_moving_mean']:.2f} lit per moving frame (max {s0['lit_blocks_moving_max']}), "
+                     f"idle mean {s0['lit_blocks_idle_mean']:.3f}",
+         "verdict": "holds" if s0["lit_blocks_moving_max"] <= 6 and s0["lit_blocks_idle_mean"] < 0.01 else "differs"},
+        {"claim (paper)": "after training, any re-arrangement of the legs (tripod, ...) is reproduced without re-training",
+         "measured": f"worst hit rate {worst_hit:.1f}%, worst false-spike rate {worst_false:.1f}% over "
+                     f"{len(numpy_rows)} condition x gait runs (numpy)",
+         "verdict": "holds" if worst_hit >= 98 and worst_false <= 2 else "partly"},
+    ]
+    return pd.DataFrame(rows)
+
+
+def _mapping_section(rep, default) -> None:
+    key = ("tripod", "lava-fixed")
+    if key not in default["runs"]:
+        return
+    s = _json(default["runs"][key] / "summary.json")
+    m = s.get("mapping")
+    if not m:
+        return
+    rep.heading("Loihi mapping (Lava, fixed point)")
+
+    def emit(name, val):
+        if isinstance(val, list) and val and isinstance(val[0], dict):
+            rep.table(f"mapping_{name}", pd.DataFrame(val), name.replace("_", " "))
+        elif isinstance(val, dict):
+            rows, nested = [], []
+            for k, v in val.items():
+                if isinstance(v, dict) or (isinstance(v, list) and v and isinstance(v[0], dict)):
+                    nested.append((f"{name}_{k}", v))
+                else:
+                    rows.append({"quantity": k, "value": json.dumps(v) if isinstance(v, list) else v})
+            if rows:
+                rep.table(f"mapping_{name}", pd.DataFrame(rows), name.replace("_", " "))
+            for n, v in nested:
+                emit(n, v)
+        elif isinstance(val, str):
+            rep.text(f"**{name.replace('_', ' ')}**: {val}")
+
+    for name, val in m.items():
+        emit(name, val)
+
+
+def _crossval_section(rep, validate_dirs) -> None:
+    """The cross-validations written by ``neuromap validate`` (one per test gait): a summary of
+    every gait, then the tripod's in full (traces, rasters, disagreements, Loihi check)."""
+    from neuromap.crossval.compare import add_to_report, pairs_table
+    from neuromap.snn.reference import SnnRun
+    from neuromap.events.truth import load_truth
+
+    rows = []
+    for gait, d in validate_dirs.items():
+        t = pairs_table(_json(Path(d) / "crossval.json"))
+        t.insert(0, "gait", gait)
+        rows.append(t[["gait", "a", "b", "identical", "spikes a", "spikes b", "matches", "within ±1", "extra ±1",
+                       "v max rel", "same gait"]])
+    rep.heading("Cross-validation on every test gait")
+    rep.table("crossval_all_gaits", pd.concat(rows, ignore_index=True),
+              "every backend pair on the default tripod, wave and ripple (same input frames)")
+    validate_dir = validate_dirs["tripod"]
+    result = _json(Path(validate_dir) / "crossval.json")
+    with np.load(Path(validate_dir) / "runs.npz") as z:
+        names = [k[len("spikes_"):] for k in z.files if k.startswith("spikes_")]
+        runs = {n.replace("_", "-"): SnnRun(z[f"spikes_{n}"], z[f"v_{n}"], z[f"g_{n}"]) for n in names}
+    order = [b for b in ("numpy", "brian2", "lava", "lava-fixed") if b in runs]
+    truth = load_truth(result["recording"])
+    add_to_report(rep, result, {k: runs[k] for k in order}, movements=None if truth is None else truth.movements)
+
+
+def _energy_section(rep, default, results, conditions, energy_dirs) -> None:
+    from neuromap.energy import account as en
+
+    run_dir = default["runs"][("tripod", "numpy")]
+    noise_runs = [results[c.name]["runs"][("tripod", "numpy")] for c in conditions if c.centre is None]
+    tables = en.energy_report_tables(*noise_runs, noise_levels=[c.noise_hz for c in conditions if c.centre is None])
+    rep.heading("Energy")
+    rep.text("""Dynamic energy of the test run (re-cut tripod, default condition) under each hardware profile
+(`energy/*.toml`, every number with its source). Static power is not included unless a table says so.""")
+    rep.table("energy_claims", tables["claims"], "the paper's energy claims judged")
+    rep.table("energy_totals", tables["totals"], "totals per profile")
+    rep.table("energy_breakdown", tables["breakdown"], "breakdown by component")
+    en.plot_breakdown(run_dir, path=rep.figure_path("energy_breakdown"))
+    rep.figure("energy_breakdown", "energy per leg movement, stacked by component, per profile")
+    if "vs_noise" in tables:
+        rep.table("energy_vs_noise", tables["vs_noise"], "energy per leg movement vs background noise")
+        en.plot_energy_vs_noise(noise_runs, path=rep.figure_path("energy_vs_noise"),
+                                noise_levels=[c.noise_hz for c in conditions if c.centre is None])
+        rep.figure("energy_vs_noise", "energy per leg movement vs background noise level")
+    rep.table("andpool_range", tables["andpool_range"], "the Andpool as 14 nm logic: low / typical / high")
+    en.plot_andpool_range(run_dir, path=rep.figure_path("andpool_range"))
+    rep.figure("andpool_range", "Andpool gate-energy range")
+    sf = energy_dirs.get("loihi1-sanafe")
+    if sf is not None and (Path(sf) / "sanafe_check.json").is_file():
+        d = _json(Path(sf) / "sanafe_check.json")
+        rep.text(f"SANA-FE cross-check (loihi1-sanafe profile vs the SANA-FE simulator): "
+                 f"{'passed' if d.get('passed') else 'FAILED'}; details in `sanafe_check.json`.")
+        if isinstance(d.get("table"), list):
+            rep.table("sanafe_check", pd.DataFrame(d["table"]), "SANA-FE vs the profile's closed form, per component")

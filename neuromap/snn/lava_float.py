@@ -1,0 +1,453 @@
+r"""Backend ``lava``: the SNN as Lava processes on Lava's CPU simulator, floating point.
+
+The network (``Loihi2SimCfg(select_tag="floating_pt")``)::
+
+    FrameSource(I10 frames, leg labels) --s--> Dense(W) | Alg1Dense(W, Algorithm 1) --a--> CondLIF(6) --> SpikeSink
+                                  \--label-------------------^ (training only)
+
+``CondLIF``'s float model is the numpy reference's update, same expressions in the same order
+(:mod:`neuromap.lava_net.procs.procs`), and ``Alg1Dense`` is the reference's Algorithm 1
+(:mod:`neuromap.lava_net.procs.procs`), so spikes are identical to
+:mod:`neuromap.snn.reference` and learned weights equal it to the last bit (``train_pass`` sums
+the drive the same way the reference does; ``run`` uses Lava's own ``Dense``, whose sum may differ
+from the reference's matrix product in the last bit of v). Lava's ``Dense`` delivers on step t+1
+what it received on step t, so the neuron idles for that first step (``start=1``) and the traces
+are read from step 2 on: step k of the result is frame k, exactly like the reference.
+
+Every network runs in a supervised child process group (:func:`neuromap.lava_net.runner.run_supervised`):
+errors come back as one-line :class:`~neuromap.lava_runner.LavaRunError` s, nothing is left
+behind. Outputs (spikes, v, g) stream from trace ports into ``.npy``-backed sinks, never through
+``Monitor``/``Var.get`` (Lava moves Var data one value per message). Cost, measured on this 2-core
+machine under load (``benchmarks/test_bench_lava.py``): about 1 s to build, compile and start a
+network (more for the first one in a process, which imports Lava), then a few hundred steps/s;
+a 300-frame training pass takes ~1.2 s. A training loop of L passes pays the start-up L times;
+:func:`train_loops` runs several passes in one network instead.
+
+Also here: :func:`pool` (Andpool/Orpool in Lava, as logic or as neurons) and :func:`run_pipeline`
+(frames -> Andpool -> SNN in one Lava network, streaming the frames).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from neuromap.config import ModelConfig
+from neuromap.errors import UserError
+from neuromap.lava_net.runner import deadline_for, run_supervised
+from neuromap.snn.reference import NeuronState, SnnRun
+
+TAG = "floating_pt"
+LEAD = 1  # Lava steps between a frame leaving the source and its drive reaching the neuron
+
+
+# ---------------------------------------------------------------------------------------------
+# input checks (shared with lava_fixed)
+
+def as_frames(frames, cfg: ModelConfig) -> np.ndarray:
+    """Frames as a (T, N) bool array; (T, H, W) is flattened. Bad shape -> UserError."""
+    s = np.asarray(frames)
+    if s.ndim < 1 or len(s) == 0:
+        return np.zeros((0, cfg.n_inputs), dtype=bool)
+    s = s.reshape(len(s), -1)
+    if s.shape[1] != cfg.n_inputs:
+        raise UserError(f"frames have {s.shape[1]} pixels, the model expects {cfg.n_inputs}")
+    return s.astype(bool, copy=False)
+
+
+def as_weights(w, cfg: ModelConfig, n_inputs: int | None = None) -> np.ndarray:
+    w = np.asarray(w, dtype=np.float64)
+    N = cfg.n_inputs if n_inputs is None else n_inputs
+    if w.shape != (cfg.n_neurons, N):
+        raise UserError(f"weights have shape {w.shape}, the model expects ({cfg.n_neurons}, {N})")
+    if not np.isfinite(w).all():
+        raise UserError("weights contain NaN or infinite values")
+    return w
+
+
+def as_labels(labels, T: int) -> np.ndarray:
+    lab = np.asarray(labels).reshape(-1)
+    if lab.shape != (T,):
+        raise UserError(f"labels have {lab.size} entries for {T} frames")
+    return lab.astype(np.int64)
+
+
+def neuron_kwargs(cfg: ModelConfig) -> dict:
+    return dict(dt=cfg.dt, tau=cfg.tau, tau_ge=cfg.tau_ge, v_rest=cfg.v_rest, v_exc=cfg.v_exc,
+                v_thresh=cfg.v_thresh, v_reset=cfg.v_reset, refractory_steps=cfg.refractory_steps)
+
+
+# ---------------------------------------------------------------------------------------------
+# the network (runs in the supervised child)
+
+class Recorder:
+    """File-backed sinks for a network, in the supervised run's private folder."""
+
+    def __init__(self, ctx, steps: int):
+        self.dir = ctx.workdir
+        self.steps = int(steps)
+        self.paths = {}
+
+    def add(self, port, shape, key: str, dtype: str = "int8"):
+        from neuromap.lava_net.procs.procs import SpikeSink
+
+        path = str(self.dir / f"rec-{key}.npy")
+        sink = SpikeSink(shape=tuple(shape), buffer=self.steps, path=path, dtype=dtype, name=f"rec_{key}")
+        port.connect(sink.a_in)
+        self.paths[key] = path
+        return sink
+
+    def read(self, key: str, lead: int = 0, length: int | None = None) -> np.ndarray:
+        a = np.array(np.load(self.paths[key], mmap_mode="r")[lead:])
+        return a if length is None else a[:length]
+
+def _snn_child(ctx, frames, w, cfg: ModelConfig, state: NeuronState, labels, step0: int, learn: bool,
+               loops: int = 1):
+    from lava.magma.core.run_conditions import RunSteps
+    from lava.magma.core.run_configs import Loihi2SimCfg
+    from lava.proc.dense.process import Dense
+
+    from neuromap.lava_net.procs.procs import FrameSource
+    from neuromap.lava_net.procs.procs import Alg1Dense
+    from neuromap.lava_net.procs.procs import CondLIF
+
+    T = len(frames)
+    n, N = w.shape
+    total = T * loops
+    steps = total + LEAD
+    if loops == 1:
+        src_frames, src_labels = frames, labels
+    else:  # the recording looped, streamed (never copied `loops` times)
+        src_frames = (frames[k % T] for k in range(total))
+        src_labels = None if labels is None else _Looped(labels, loops)
+    src = FrameSource(shape=(N,), frames=src_frames, num_frames=total, labels=src_labels, name="frames")
+    w_path = str(ctx.workdir / "weights.npy")
+    if learn:
+        conn = Alg1Dense(weights=w, omega=cfg.omega, alpha=cfg.alpha, sigma=cfg.sigma, beta=cfg.beta,
+                         w_min=cfg.w_min, w_max=cfg.w_max, dt=cfg.dt, step0=step0, lead=0,
+                         dump_path=w_path, dump_at=steps, name="alg1")
+        src.label_out.connect(conn.label_in)
+    else:
+        conn = Dense(weights=w, name="synapses")
+    neu = CondLIF(shape=(n,), v=state.v, g=state.g, refrac=state.refrac, start=LEAD, name="neurons",
+                  **neuron_kwargs(cfg))
+    src.s_out.connect(conn.s_in)
+    conn.a_out.connect(neu.a_in)
+    rec = Recorder(ctx, steps)
+    rec.add(neu.s_out, (n,), "spikes")
+    rec.add(neu.v_out, (n,), "v", "float64")
+    rec.add(neu.g_out, (n,), "g", "float64")
+    neu.run(condition=RunSteps(num_steps=steps), run_cfg=Loihi2SimCfg(select_tag=TAG))
+    out = {
+        "spikes": rec.read("spikes", LEAD).astype(bool),
+        "v": rec.read("v", LEAD),
+        "g": rec.read("g", LEAD),
+        "state": (neu.v.get().copy(), neu.g.get().copy(), neu.refrac.get().astype(np.int64)),
+    }
+    if learn:
+        out["w"] = np.load(w_path)
+    ctx.deliver(out)
+    neu.stop()
+
+
+class _Looped:
+    """labels[k % T] without copying (indexable, what FrameSource reads)."""
+
+    def __init__(self, labels, loops):
+        self._l, self._T = labels, len(labels)
+
+    def __getitem__(self, k):
+        return self._l[k % self._T]
+
+
+def _state_from(out, state: NeuronState | None) -> NeuronState:
+    v, g, r = out["state"]
+    if state is None:
+        return NeuronState(v, g, r)
+    state.v, state.g, state.refrac = v, g, r
+    return state
+
+
+# ---------------------------------------------------------------------------------------------
+# public API (same signatures as neuromap.snn.reference)
+
+def run(frames: np.ndarray, w: np.ndarray, cfg: ModelConfig, state: NeuronState | None = None, *,
+        deadline_s: float | None = None) -> SnnRun:
+    """Run the SNN with fixed weights ``w`` (n, N) over ``frames`` (T, N) bool (or (T, H, W)) in
+    Lava (float). Like the reference, a given ``state`` is advanced in place."""
+    s = as_frames(frames, cfg)
+    w = as_weights(w, cfg)
+    st = state.copy() if state is not None else NeuronState.initial(cfg)
+    T = len(s)
+    if T == 0:
+        return SnnRun(np.zeros((0, cfg.n_neurons), bool), np.zeros((0, cfg.n_neurons)), np.zeros((0, cfg.n_neurons)))
+    out = run_supervised(_snn_child, s, w, cfg, st, None, 0, False,
+                         deadline_s=deadline_s or deadline_for(T), label="Lava SNN run (float)")
+    _state_from(out, state)
+    return SnnRun(out["spikes"], out["v"], out["g"])
+
+
+def train_pass(frames: np.ndarray, labels: np.ndarray, w: np.ndarray, cfg: ModelConfig, *,
+               state: NeuronState | None = None, step0: int = 0,
+               deadline_s: float | None = None) -> tuple[SnnRun, NeuronState]:
+    """One pass of Algorithm 1 inside the Lava network (``Alg1Dense``), same semantics as
+    :func:`neuromap.snn.reference.train_pass`: ``w`` is updated in place, the run and the final
+    neuron state are returned."""
+    s = as_frames(frames, cfg)
+    if w is None or not isinstance(w, np.ndarray) or w.dtype != np.float64:
+        raise UserError("train_pass needs the weights as a float64 numpy array (updated in place)")
+    as_weights(w, cfg)
+    lab = as_labels(labels, len(s))
+    st = state.copy() if state is not None else NeuronState.initial(cfg)
+    T = len(s)
+    if T == 0:
+        return SnnRun(np.zeros((0, cfg.n_neurons), bool), np.zeros((0, cfg.n_neurons)),
+                      np.zeros((0, cfg.n_neurons))), (state or st)
+    out = run_supervised(_snn_child, s, w.copy(), cfg, st, lab, int(step0), True,
+                         deadline_s=deadline_s or deadline_for(T), label="Lava training pass (float)")
+    w[...] = out["w"]
+    return SnnRun(out["spikes"], out["v"], out["g"]), _state_from(out, state)
+
+
+def train_loops(frames: np.ndarray, labels: np.ndarray, w: np.ndarray, cfg: ModelConfig, loops: int, *,
+                state: NeuronState | None = None, step0: int = 0,
+                deadline_s: float | None = None) -> tuple[list[SnnRun], NeuronState]:
+    """``loops`` passes of Algorithm 1 over the same recording in ONE Lava network (one start-up
+    instead of ``loops``): equal to calling :func:`train_pass` ``loops`` times with
+    ``step0 + i*T``. Returns one :class:`SnnRun` per pass and the final state; ``w`` in place."""
+    s = as_frames(frames, cfg)
+    as_weights(w, cfg)
+    lab = as_labels(labels, len(s))
+    loops = int(loops)
+    if loops < 1:
+        raise UserError("loops must be >= 1")
+    st = state.copy() if state is not None else NeuronState.initial(cfg)
+    T = len(s)
+    out = run_supervised(_snn_child, s, w.copy(), cfg, st, lab, int(step0), True, loops,
+                         deadline_s=deadline_s or deadline_for(T * loops), label="Lava training (float)")
+    w[...] = out["w"]
+    runs = [SnnRun(out["spikes"][i * T:(i + 1) * T], out["v"][i * T:(i + 1) * T], out["g"][i * T:(i + 1) * T])
+            for i in range(loops)]
+    return runs, _state_from(out, state)
+
+
+def describe_mapping(cfg: ModelConfig, w: np.ndarray) -> dict:
+    """The Loihi mapping of this model (parameters, quantization report, resource table); the
+    float backend runs the paper's equations, the numbers say what the chip version costs."""
+    from neuromap.loihi.mapping import describe
+
+    d = describe(cfg, as_weights(w, cfg))
+    d["backend"] = "lava (floating_pt: exact conductance model; mapping shown for the Loihi target)"
+    return d
+
+
+# ---------------------------------------------------------------------------------------------
+# pooling and the whole pipeline in Lava
+
+def _pool_procs(H: int, W: int, b: int, op: str, realization: str, tag: str, packed_src):
+    """Build the pooling stage after a (packed) source port; return (input port target, out port,
+    lead steps, processes)."""
+    from neuromap.lava_net.procs.procs import BitUnpack
+    from neuromap.lava_net.procs.procs import AndPool, OrPool
+
+    if realization == "logic":
+        cls = AndPool if op == "and" else OrPool
+        pool = cls(in_shape=(H, W), block=b, packed=True, flat=True, name=f"{op}pool")
+        packed_src.connect(pool.s_in)
+        return pool.s_out, 0
+    if realization != "neurons":
+        raise UserError(f"pool realization must be 'logic' or 'neurons', got {realization!r}")
+    import scipy.sparse as sp
+    from lava.proc.lif.process import LIF
+    from lava.proc.sparse.process import Sparse
+
+    h, w_ = H // b, W // b
+    # one neuron per block; unit synapses from its b*b pixels (a ragged border is not connected)
+    rows, cols = [], []
+    for i in range(h):
+        for j in range(w_):
+            rr, cc = np.meshgrid(np.arange(i * b, (i + 1) * b), np.arange(j * b, (j + 1) * b), indexing="ij")
+            cols.append((rr * W + cc).reshape(-1))
+            rows.append(np.full(b * b, i * w_ + j))
+    rows = np.concatenate(rows)
+    cols = np.concatenate(cols)
+    fixed = tag == "fixed_pt"
+    # fixed point: weight 2 per pixel and threshold 2 b^2 - 1 (<< 6): Loihi's largest voltage
+    # decay (dv = 4095) leaves v/4096 of the last step, which a threshold of b^2 - 1 with unit
+    # weights would let through on a second frame with b^2 - 1 lit pixels
+    # (v = trunc(99*64 / 4096) + 99*64 = 6337 > 99 << 6; tested in tests/test_lava.py)
+    wv = 2 if (fixed and op == "and") else 1
+    conn = Sparse(weights=sp.csr_matrix((np.full(rows.size, wv, dtype=float), (rows, cols)), shape=(h * w_, H * W)),
+                  num_message_bits=8, name=f"{op}pool_synapses")
+    if fixed:
+        vth = (2 * b * b - 1) if op == "and" else 0
+        neu = LIF(shape=(h * w_,), du=4095, dv=4095, vth=vth, name=f"{op}pool_neurons")
+    else:
+        vth = (b * b - 0.5) if op == "and" else 0.5
+        neu = LIF(shape=(h * w_,), du=1.0, dv=1.0, vth=vth, name=f"{op}pool_neurons")
+    unpack = BitUnpack(shape=(H, W), out_shape=(H * W,), name=f"{op}pool_unpack")
+    packed_src.connect(unpack.s_in)
+    unpack.s_out.connect(conn.s_in)
+    conn.a_out.connect(neu.a_in)
+    return neu.s_out, 1
+
+
+def _pool_child(ctx, frames, T, H, W, b, variants, tag):
+    from lava.magma.core.run_conditions import RunSteps
+    from lava.magma.core.run_configs import Loihi2SimCfg
+
+    from neuromap.lava_net.procs.procs import PackedFrameSource
+
+    src = PackedFrameSource(shape=(H, W), frames=frames, num_frames=T, name="frames")
+    n_out = (H // b) * (W // b)
+    leads = [_pool_procs(H, W, b, op, real, tag, src.s_out) for op, real in variants]
+    steps = T + max(lead for _, lead in leads)
+    rec = Recorder(ctx, steps)
+    sinks = [rec.add(port, (n_out,), f"{op}_{real}") for (op, real), (port, _) in zip(variants, leads)]
+    sinks[0].run(condition=RunSteps(num_steps=steps), run_cfg=Loihi2SimCfg(select_tag=tag))
+    out = {(op, real): rec.read(f"{op}_{real}", lead, T).astype(bool).reshape(T, H // b, W // b)
+           for (op, real), (_, lead) in zip(variants, leads)}
+    ctx.deliver(out)
+    sinks[0].stop()
+
+
+def _pool_input(images, num_frames, shape):
+    if isinstance(images, np.ndarray):
+        if images.ndim != 3:
+            raise UserError(f"pool needs images (T, H, W), got shape {images.shape}")
+        return images.shape
+    if num_frames is None or shape is None:
+        raise UserError("pool of an iterable needs num_frames and shape")
+    return int(num_frames), int(shape[0]), int(shape[1])
+
+
+def pools(images, block: int, variants=(("and", "logic"), ("and", "neurons"), ("or", "logic"), ("or", "neurons")),
+          *, tag: str = TAG, num_frames: int | None = None, shape: tuple[int, int] | None = None,
+          deadline_s: float | None = None) -> dict:
+    """Several pooling stages fed by one streaming source in one Lava network: returns
+    ``{(op, realization): (T, H//b, W//b) bool}``. See :func:`pool`."""
+    variants = tuple((str(op), str(real)) for op, real in variants)
+    for op, real in variants:
+        if op not in ("and", "or"):
+            raise UserError(f"pool op must be 'and' or 'or', got {op!r}")
+        if real not in ("logic", "neurons"):
+            raise UserError(f"pool realization must be 'logic' or 'neurons', got {real!r}")
+    if tag not in ("floating_pt", "fixed_pt"):
+        raise UserError(f"tag must be 'floating_pt' or 'fixed_pt', got {tag!r}")
+    T, H, W = _pool_input(images, num_frames, shape)
+    b = int(block)
+    if T == 0:
+        return {v: np.zeros((0, H // b, W // b), dtype=bool) for v in variants}
+    return run_supervised(_pool_child, images, T, H, W, b, variants, tag,
+                          deadline_s=deadline_s or deadline_for(T, steps_per_s=10.0),
+                          label=f"Lava pooling ({tag})")
+
+
+def pool(images, block: int, op: str = "and", *, realization: str = "logic", tag: str = TAG,
+         num_frames: int | None = None, shape: tuple[int, int] | None = None,
+         deadline_s: float | None = None) -> np.ndarray:
+    """Andpool (``op="and"``) or Orpool (``"or"``) of binary images (T, H, W) in Lava.
+
+    ``realization="logic"``: the ``AndPool``/``OrPool`` logic processes; ``"neurons"``: one Lava
+    ``LIF`` neuron per block fed by Lava's ``Sparse`` connection with unit weights from its pixels,
+    full decay each step, threshold just under b*b (AND) or just over 0 (OR). ``images`` may be an
+    iterable of frames (then give ``num_frames`` and ``shape``): frames are streamed, packed."""
+    return pools(images, block, ((op, realization),), tag=tag, num_frames=num_frames, shape=shape,
+                 deadline_s=deadline_s)[(op, realization)]
+
+
+def _pipeline_child(ctx, frames, T, H, W, w, cfg: ModelConfig, realization: str, tag: str, fixed_params):
+    from lava.magma.core.run_conditions import RunSteps
+    from lava.magma.core.run_configs import Loihi2SimCfg
+    from lava.proc.dense.process import Dense
+
+    from neuromap.lava_net.procs.procs import PackedFrameSource
+    from neuromap.lava_net.procs.procs import CondLIF, RefractoryLIF
+
+    b = cfg.and_block
+    n = cfg.n_neurons
+    src = PackedFrameSource(shape=(H, W), frames=frames, num_frames=T, name="frames")
+    i10_port, lead_pool = _pool_procs(H, W, b, "and", realization, tag, src.s_out)
+    lead = lead_pool + LEAD
+    steps = T + lead
+    rec = Recorder(ctx, steps)
+    rec.add(i10_port, ((H // b) * (W // b),), "i10")
+    if fixed_params is None:
+        conn = Dense(weights=w, name="synapses")
+        neu = CondLIF(shape=(n,), start=lead, name="neurons", **neuron_kwargs(cfg))
+        traces = (("v", neu.v_out, "float64"), ("g", neu.g_out, "float64"))
+    else:
+        mant, m = fixed_params
+        conn = Dense(weights=mant, weight_exp=m["weight_exp"], num_weight_bits=m["num_weight_bits"], name="synapses")
+        neu = RefractoryLIF(shape=(n,), du=m["du"], dv=m["dv"], vth=m["vth"],
+                            refractory_period=m["refractory_steps"], start=lead, name="neurons")
+        traces = (("v", neu.v_out, "int64"), ("u", neu.u_out, "int64"))
+    i10_port.connect(conn.s_in)
+    conn.a_out.connect(neu.a_in)
+    rec.add(neu.s_out, (n,), "spikes")
+    for key, port, dt_ in traces:
+        rec.add(port, (n,), key, dt_)
+    neu.run(condition=RunSteps(num_steps=steps), run_cfg=Loihi2SimCfg(select_tag=tag))
+    out = {"spikes": rec.read("spikes", lead).astype(bool), "i10": rec.read("i10", lead_pool, T).astype(bool)}
+    for key, _, _ in traces:
+        out[key] = rec.read(key, lead)
+    ctx.deliver(out)
+    neu.stop()
+
+
+def run_pipeline(frames, w: np.ndarray, cfg: ModelConfig, *, andpool: str = "logic", fixed: bool = False,
+                 num_frames: int | None = None, shape: tuple[int, int] | None = None,
+                 driving_force="calibrated", deadline_s: float | None = None) -> tuple[SnnRun, np.ndarray]:
+    """Frames (T, H, W) of the ROI (or an iterable of them, streamed) -> Andpool -> SNN, all in one
+    Lava network. Returns the SNN run (step k = frame k) and the I10 frames (T, N) the SNN got.
+    ``fixed=True`` runs the Loihi fixed-point mapping (``fixed_pt``) instead of the float model."""
+    if isinstance(frames, np.ndarray):
+        if frames.ndim != 3:
+            raise UserError(f"run_pipeline needs frames (T, H, W), got shape {frames.shape}")
+        T, H, W = frames.shape
+    else:
+        if num_frames is None or shape is None:
+            raise UserError("run_pipeline of an iterable needs num_frames and shape")
+        T, (H, W) = int(num_frames), (int(shape[0]), int(shape[1]))
+    N = (H // cfg.and_block) * (W // cfg.and_block)
+    w = as_weights(w, cfg, N)
+    tag = "fixed_pt" if fixed else TAG
+    fixed_params = None
+    m = None
+    if fixed:
+        from neuromap.loihi.mapping import map_model
+
+        m = map_model(cfg, w, driving_force=driving_force)
+        fixed_params = (m.quantize(w), m.to_dict())
+    out = run_supervised(_pipeline_child, frames, T, H, W, w, cfg, andpool, tag, fixed_params,
+                         deadline_s=deadline_s or deadline_for(T, steps_per_s=10.0),
+                         label=f"Lava pipeline ({andpool} Andpool, {tag})")
+    if fixed:
+        run_ = SnnRun(out["spikes"], m.volts(out["v"]), m.conductance(out["u"]))
+        run_.raw = {"u": out["u"], "v": out["v"]}
+    else:
+        run_ = SnnRun(out["spikes"], out["v"], out["g"])
+    return run_, out["i10"]
+
+
+def run_recording(rec, w: np.ndarray, cfg: ModelConfig, roi=None, *, andpool: str = "logic", fixed: bool = False,
+                  chunk_events: int = 500_000, driving_force="calibrated",
+                  deadline_s: float | None = None) -> tuple[SnnRun, np.ndarray]:
+    """A :class:`~neuromap.events.Recording` through the whole Lava pipeline, streaming: events are
+    framed chunk by chunk (:func:`neuromap.frames.binning.iter_frames`, frame k = [k dt, (k+1) dt) from
+    t = 0) inside the source process, cropped to ``roi`` (default: the model's, ``"auto"`` found
+    from the activity), Andpooled and fed to the SNN; no frame stack is ever built. Returns the
+    SNN run and the I10 frames (T, N) it received."""
+    from neuromap.frames.binning import iter_frames, n_frames
+    from neuromap.frames.roi import auto_roi, check_roi
+
+    win = int(round(cfg.dt * 1e6))
+    roi = cfg.roi if roi is None else roi
+    if roi == "auto":
+        roi = auto_roi(rec.events, rec.sensor_size, size=cfg.roi_size, block=cfg.and_block, window_us=win)
+    x0, y0, rw, rh = check_roi(roi, rec.sensor_size, cfg.and_block)
+    T = n_frames(rec.duration_us, win)
+    ev = rec.events
+    step = max(1, int(chunk_events))
+    chunks = (ev[i:i + step] for i in range(0, len(ev), step))
+    frames = iter_frames(chunks, rec.sensor_size, win, roi=(x0, y0, rw, rh), num_frames=T)
+    return run_pipeline(frames, w, cfg, andpool=andpool, fixed=fixed, num_frames=T, shape=(rh, rw),
+                        driving_force=driving_force, deadline_s=deadline_s)
