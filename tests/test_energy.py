@@ -8,9 +8,11 @@ import pytest
 
 from neuromap.cli import main
 from neuromap.energy.counters import collect
-from neuromap.energy.account import (SHIPPED, account, andpool_range_table, breakdown_table, energy_report_tables,
-                             judge_claims, load_profile, plot_andpool_range, plot_breakdown,
-                             plot_energy_vs_noise, profile_totals_table)
+from neuromap.energy.account import account
+from neuromap.energy.claims import judge_claims
+from neuromap.energy.profile import SHIPPED, load_profile
+from neuromap.energy.tables import andpool_range_table, breakdown_table, energy_report_tables, profile_totals_table
+from neuromap.report.energy_figures import plot_andpool_range, plot_breakdown, plot_energy_vs_noise
 from neuromap.errors import UserError
 from nm_testdata import write_run
 

@@ -19,7 +19,7 @@ def test_wheel_ships_models_and_energy_profiles(tmp_path):
     assert {p.name for p in (ROOT / "energy").glob("*.toml")} <= shipped_energy
     site = tmp_path / "site"
     zipfile.ZipFile(whl).extractall(site)
-    code = ("import neuromap.data as d, neuromap.config as c, neuromap.energy.account as e;"
+    code = ("import neuromap.data as d, neuromap.config as c, neuromap.energy.profile as e;"
             "assert str(d.data_dir('models')).startswith(%r), d.data_dir('models');"
             "c.load_model('hexapod_gait'); e.load_profile('loihi1'); print('ok')" % str(site))
     run = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True,

@@ -8,7 +8,7 @@ import pytest
 
 pytest.importorskip("sanafe")
 
-from neuromap.energy.account import load_profile  # noqa: E402
+from neuromap.energy.profile import load_profile  # noqa: E402
 from neuromap.errors import UserError  # noqa: E402
 from neuromap.energy.sanafe import sanafe_check  # noqa: E402
 

@@ -25,14 +25,15 @@ def add_parser(sub) -> None:
 def run(args) -> int:
     import sys
 
-    from neuromap.energy.account import _fmt_j, write_energy
+    from neuromap.energy.units import fmt_j
+    from neuromap.workflows.energy import write_energy
 
     doc = write_energy(args.run_dir, args.profile, args.out, include_static=True if args.static else None,
                        hops_ew=args.hops_ew, hops_ns=args.hops_ns, sanafe_check=args.sanafe_check)
     per = doc.get("per_movement") or doc.get("per_frame")
     scope = "leg movement" if doc.get("per_movement") else "frame"
-    msg = (f"{doc['profile']}: {_fmt_j(doc['total_j'])} for the {doc['phase']} run "
-           f"({_fmt_j(per['total_j'])} per {scope}){' incl. static' if doc['includes_static'] else ''}")
+    msg = (f"{doc['profile']}: {fmt_j(doc['total_j'])} for the {doc['phase']} run "
+           f"({fmt_j(per['total_j'])} per {scope}){' incl. static' if doc['includes_static'] else ''}")
     if "sanafe_check" in doc:
         sc = doc["sanafe_check"]
         msg += f"; SANA-FE {'agrees' if sc['passed'] else 'DISAGREES'} ({sc['rel_diff_total']:.2e})"

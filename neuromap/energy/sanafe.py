@@ -248,14 +248,15 @@ def sanafe_check(run_dir, profile="loihi1-sanafe", *, tol: float = 0.01, weights
                  sanafe_result: SanafeRun | None = None) -> SanafeCheck:
     """Run ``run_dir``'s mapped network on SANA-FE and compare per component with ``profile``.
 
-    ``profile``: a name, path or :class:`neuromap.energy.account.Profile` (its mapping sets the hops). Needs a
+    ``profile``: a name, path or :class:`neuromap.energy.profile.Profile` (its mapping sets the hops). Needs a
     test run directory with ``input_spikes.npz``. ``sanafe_result``: a :class:`SanafeRun` of this run
     (from an earlier check's ``.sanafe``) to compare another profile without re-running SANA-FE.
     """
     import pandas as pd
 
     from neuromap.energy.counters import collect, input_spikes
-    from neuromap.energy.account import Profile, account, load_profile
+    from neuromap.energy.account import account
+    from neuromap.energy.profile import Profile, load_profile
 
     prof = profile if isinstance(profile, Profile) else load_profile(profile)
     run_dir = Path(run_dir)

@@ -150,7 +150,7 @@ def run(out_dir="reports", work_dir="build/demo", *, quick: bool = False,
              *(["--no-loihi-check"] if gait != "tripod" else []))
     _log("energy accounting")
     energy_dirs = {}
-    from neuromap.energy.account import SHIPPED
+    from neuromap.energy.profile import SHIPPED
 
     tripod_run = default["runs"][("tripod", "numpy")]
     for prof in SHIPPED:

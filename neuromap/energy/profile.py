@@ -1,0 +1,295 @@
+r"""Energy profiles (``energy/*.toml``): typed, validated objects.
+
+A profile is a list of *components*, each pricing one activity counter
+(:mod:`neuromap.energy.counters`, or a derived count of :mod:`neuromap.energy.account`) at a
+typical / low / high energy per count with its source, plus optional ``[mapping]`` (where the
+network sits on the chip), ``[andpool_logic]`` (the Andpool as CMOS logic) and ``[static]``
+(chip power). :func:`load_profile` reads a shipped name or a TOML path; every missing, negative,
+non-finite or unknown value raises :class:`~neuromap.errors.UserError` naming the file and key.
+"""
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from neuromap.energy.counters import FRAME_COUNTERS, RUN_COUNTERS
+from neuromap.errors import UserError
+
+#: Shipped profiles, in report order.
+SHIPPED = ("paper", "loihi1", "loihi1-sanafe", "truenorth", "spinnaker2", "cmos14nm")
+#: Profiles with an SNN (cmos14nm prices the Andpool only).
+SNN_PROFILES = ("paper", "loihi1", "loihi1-sanafe", "truenorth", "spinnaker2")
+
+DERIVED_COUNTERS = ("input_messages", "input_hops_ew", "input_hops_ns", "andpool_gate_toggles")
+KNOWN_COUNTERS = FRAME_COUNTERS + RUN_COUNTERS + DERIVED_COUNTERS
+GROUPS = ("snn", "andpool")
+
+_TOP_KEYS = {"name", "title", "description", "andpool", "mapping", "components", "static", "andpool_logic"}
+_COMPONENT_KEYS = {"group", "counter", "typical", "low", "high", "source", "note", "unit"}
+_VALUE_KEYS = {"typical", "low", "high", "source", "unit"}
+_MAPPING_KEYS = {"snn_cores", "hops_ew", "hops_ns", "source"}
+_STATIC_KEYS = {"include", "typical", "low", "high", "source", "unit"}
+_LOGIC_KEYS = {"gates_per_and", "transistors_per_gate", "source", "c_transistor", "vdd", "partial_block_activity"}
+
+
+# ---- profile objects -------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Value:
+    """A number with its range and source."""
+
+    typical: float
+    low: float
+    high: float
+    source: str
+    unit: str = "J"
+
+    def pick(self, which: str) -> float:
+        return {"typical": self.typical, "low": self.low, "high": self.high}[which]
+
+
+@dataclass(frozen=True)
+class Component:
+    name: str
+    group: str          # "snn" | "andpool"
+    counter: str        # a name in KNOWN_COUNTERS
+    energy: Value       # joules per count
+    note: str = ""
+
+
+@dataclass(frozen=True)
+class Mapping:
+    snn_cores: int = 1
+    hops_ew: int = 0
+    hops_ns: int = 0
+    source: str = ""
+
+
+@dataclass(frozen=True)
+class AndpoolLogic:
+    """The Andpool as CMOS logic (see the module docstring for the equations)."""
+
+    gates_per_and: int | None       # None: block_inputs - 1 (a tree of two-input gates)
+    transistors_per_gate: float
+    c_transistor: Value             # F per transistor
+    vdd: Value                      # V
+    partial_block_activity: Value   # 0..1
+    source: str = ""
+    profile: str = ""               # where it came from
+
+    def node_energy(self, which: str = "typical") -> float:
+        """½ C V² of one transistor node, J."""
+        return 0.5 * self.c_transistor.pick(which) * self.vdd.pick(which) ** 2
+
+    def input_toggle_energy(self, which: str = "typical") -> float:
+        return 2.0 * self.node_energy(which)
+
+    def gate_toggle_energy(self, which: str = "typical") -> float:
+        return self.transistors_per_gate * self.node_energy(which)
+
+    def gates(self, block_inputs: int) -> int:
+        return self.gates_per_and if self.gates_per_and is not None else block_inputs - 1
+
+    def gate_toggles(self, i0: np.ndarray, i10: np.ndarray, block_inputs: int, which: str = "typical") -> np.ndarray:
+        a = self.partial_block_activity.pick(which)
+        return 2.0 * (self.gates(block_inputs) * i10 + a * (i0 - block_inputs * i10))
+
+
+@dataclass(frozen=True)
+class Static:
+    power: Value        # W
+    include: bool = False
+
+
+@dataclass(frozen=True)
+class Profile:
+    name: str
+    title: str
+    description: str
+    path: str
+    mapping: Mapping
+    components: tuple
+    andpool_logic: AndpoolLogic | None = None
+    static: Static | None = None
+    andpool: str = "none"
+
+    @property
+    def has_snn(self) -> bool:
+        return any(c.group == "snn" for c in self.components)
+
+    def with_mapping(self, **kw) -> "Profile":
+        import dataclasses
+
+        kw = {k: v for k, v in kw.items() if v is not None}
+        for k, v in kw.items():
+            if isinstance(v, bool) or not isinstance(v, int) or v < (1 if k == "snn_cores" else 0):
+                raise UserError(f"--{k.replace('_', '-')} must be an integer >= {1 if k == 'snn_cores' else 0}, got {v!r}")
+        return dataclasses.replace(self, mapping=dataclasses.replace(self.mapping, **kw))
+
+
+# ---- loading and validation ------------------------------------------------------------------
+class _Checker:
+    def __init__(self, path: str):
+        self.path = path
+
+    def fail(self, key: str, msg: str):
+        raise UserError(f"{self.path}: {key}: {msg}" if key else f"{self.path}: {msg}")
+
+    def keys(self, d: dict, allowed: set, where: str):
+        unknown = sorted(set(d) - allowed)
+        if unknown:
+            self.fail(f"{where}.{unknown[0]}" if where else unknown[0], "unknown key")
+
+    def table(self, d: dict, key: str, where: str, required: bool = True) -> dict | None:
+        full = f"{where}.{key}" if where else key
+        if key not in d:
+            if required:
+                self.fail(full, "missing")
+            return None
+        v = d[key]
+        if not isinstance(v, dict):
+            self.fail(full, f"must be a table, got {type(v).__name__}")
+        return v
+
+    def string(self, d: dict, key: str, where: str, required: bool = True, default: str = "") -> str:
+        full = f"{where}.{key}" if where else key
+        if key not in d:
+            if required:
+                self.fail(full, "missing")
+            return default
+        v = d[key]
+        if not isinstance(v, str):
+            self.fail(full, f"must be a string, got {type(v).__name__}")
+        if required and not v.strip():
+            self.fail(full, "must not be empty")
+        return v
+
+    def number(self, d: dict, key: str, where: str, required: bool = True, default=None, integer: bool = False,
+               minimum: float = 0.0) -> float | None:
+        full = f"{where}.{key}" if where else key
+        if key not in d:
+            if required:
+                self.fail(full, "missing")
+            return default
+        v = d[key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            self.fail(full, f"must be a number, got {type(v).__name__} {v!r}")
+        if not math.isfinite(v):
+            self.fail(full, f"must be finite, got {v!r}")
+        if integer and float(v) != int(v):
+            self.fail(full, f"must be an integer, got {v!r}")
+        if v < minimum:
+            self.fail(full, f"must be >= {minimum:g}, got {v!r}" if minimum else f"must not be negative, got {v!r}")
+        return int(v) if integer else float(v)
+
+    def value(self, d: dict, where: str, unit: str, keys: set = _VALUE_KEYS, upper: float | None = None) -> Value:
+        self.keys(d, keys, where)
+        typ = self.number(d, "typical", where)
+        low = self.number(d, "low", where, required=False, default=typ)
+        high = self.number(d, "high", where, required=False, default=typ)
+        if not low <= typ <= high:
+            self.fail(where, f"needs low <= typical <= high, got {low!r}, {typ!r}, {high!r}")
+        if upper is not None and high > upper:
+            self.fail(f"{where}.high", f"must be <= {upper:g}, got {high!r}")
+        src = self.string(d, "source", where)
+        u = self.string(d, "unit", where, required=False, default=unit)
+        if u != unit:
+            self.fail(f"{where}.unit", f"must be {unit!r}, got {u!r}")
+        return Value(typ, low, high, src, unit)
+
+
+def _resolve_path(name_or_path: str | os.PathLike) -> Path:
+    from neuromap.data import data_file
+
+    s = str(name_or_path)
+    p = Path(s)
+    if p.is_file() or s.endswith(".toml") or os.sep in s or "/" in s:
+        if not p.is_file():
+            raise UserError(f"{p}: no such energy profile file")
+        return p
+    return data_file("energy", s)
+
+
+def load_profile(name_or_path: str | os.PathLike, *, _merge: bool = True) -> Profile:
+    """Load and validate a profile: a shipped name (``loihi1``...) or a path to a TOML file.
+
+    Any missing or negative value, unknown key or wrong type raises :class:`UserError` naming the
+    file and the key.
+    """
+    from neuromap.toml_io import load_toml
+
+    path = _resolve_path(name_or_path)
+    d = load_toml(path)
+    ck = _Checker(str(path))
+    ck.keys(d, _TOP_KEYS, "")
+    name = ck.string(d, "name", "")
+    title = ck.string(d, "title", "", required=False, default=name)
+    desc = ck.string(d, "description", "", required=False)
+    andpool = ck.string(d, "andpool", "", required=False, default="none")
+
+    m = ck.table(d, "mapping", "", required=False) or {}
+    ck.keys(m, _MAPPING_KEYS, "mapping")
+    mapping = Mapping(snn_cores=ck.number(m, "snn_cores", "mapping", required=False, default=1, integer=True, minimum=1),
+                      hops_ew=ck.number(m, "hops_ew", "mapping", required=False, default=0, integer=True),
+                      hops_ns=ck.number(m, "hops_ns", "mapping", required=False, default=0, integer=True),
+                      source=ck.string(m, "source", "mapping", required=False))
+
+    comps = []
+    ct = ck.table(d, "components", "", required=False) or {}
+    for cname, c in ct.items():
+        where = f"components.{cname}"
+        if not isinstance(c, dict):
+            ck.fail(where, f"must be a table, got {type(c).__name__}")
+        ck.keys(c, _COMPONENT_KEYS, where)
+        group = ck.string(c, "group", where)
+        if group not in GROUPS:
+            ck.fail(f"{where}.group", f"must be one of {', '.join(GROUPS)}, got {group!r}")
+        counter = ck.string(c, "counter", where)
+        if counter not in KNOWN_COUNTERS:
+            ck.fail(f"{where}.counter", f"unknown counter {counter!r} (known: {', '.join(KNOWN_COUNTERS)})")
+        val = ck.value({k: v for k, v in c.items() if k in _VALUE_KEYS}, where, "J")
+        comps.append(Component(cname, group, counter, val, ck.string(c, "note", where, required=False)))
+
+    logic = None
+    lt = ck.table(d, "andpool_logic", "", required=False)
+    if lt is not None:
+        ck.keys(lt, _LOGIC_KEYS, "andpool_logic")
+        gpa = ck.number(lt, "gates_per_and", "andpool_logic", required=False, default=None, integer=True, minimum=1)
+        tpg = ck.number(lt, "transistors_per_gate", "andpool_logic", minimum=1)
+        vals = {}
+        for k, unit, upper in (("c_transistor", "F", None), ("vdd", "V", None), ("partial_block_activity", "1", 1.0)):
+            vals[k] = ck.value(ck.table(lt, k, "andpool_logic"), f"andpool_logic.{k}", unit, upper=upper)
+        logic = AndpoolLogic(gpa, tpg, vals["c_transistor"], vals["vdd"], vals["partial_block_activity"],
+                             ck.string(lt, "source", "andpool_logic", required=False), profile=name)
+
+    static = None
+    stt = ck.table(d, "static", "", required=False)
+    if stt is not None:
+        ck.keys(stt, _STATIC_KEYS, "static")
+        inc = stt.get("include", False)
+        if not isinstance(inc, bool):
+            ck.fail("static.include", f"must be true or false, got {inc!r}")
+        static = Static(ck.value({k: v for k, v in stt.items() if k != "include"}, "static", "W"), inc)
+
+    if andpool not in ("none",) and _merge:
+        if logic is not None:
+            ck.fail("andpool", "a profile with its own [andpool_logic] must not name another Andpool profile")
+        ref = andpool
+        if not Path(ref).is_absolute() and (ref.endswith(".toml") or "/" in ref):
+            ref = str(Path(path).parent / ref)
+        other = load_profile(ref, _merge=False)
+        if other.andpool_logic is None and not any(c.group == "andpool" for c in other.components):
+            ck.fail("andpool", f"profile {andpool!r} has no Andpool model")
+        logic = other.andpool_logic
+        comps += [c for c in other.components if c.group == "andpool"]
+    if not comps and logic is None:
+        ck.fail("components", "missing (a profile needs at least one component or an [andpool_logic] table)")
+    return Profile(name, title, desc, str(path), mapping, tuple(comps), logic, static, andpool)
+
+
+def shipped_profiles() -> list[Profile]:
+    return [load_profile(n) for n in SHIPPED]
+

@@ -1,0 +1,164 @@
+"""Energy tables of one or more runs under several profiles (pandas DataFrames for reports)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from neuromap.energy.account import account
+from neuromap.energy.claims import judge_claims
+from neuromap.energy.counters import Counters
+from neuromap.energy.profile import SHIPPED, SNN_PROFILES, Profile, load_profile
+from neuromap.errors import UserError
+
+
+def breakdown_table(run_dir, profiles=SHIPPED, *, include_static: bool = False, counters: Counters | None = None):
+    """Per-profile, per-component energy of one run (a DataFrame; see :meth:`Energy.components_table`)."""
+    import pandas as pd
+
+    from neuromap.energy.counters import collect
+
+    c = counters if counters is not None else collect(run_dir)
+    return pd.concat([account(c, p, include_static=include_static).components_table() for p in profiles],
+                     ignore_index=True)
+
+
+def profile_totals_table(run_dir, profiles=SHIPPED, *, include_static: bool = False, counters: Counters | None = None):
+    """One row per profile: total/snn/andpool (and static) energy per run, frame, movement, gait cycle."""
+    import pandas as pd
+
+    from neuromap.energy.counters import collect
+
+    c = counters if counters is not None else collect(run_dir)
+    rows = []
+    for p in profiles:
+        e = account(c, p, include_static=include_static)
+        r = {"profile": e.profile.name, "title": e.profile.title, "phase": c.phase, "includes_static": e.include_static}
+        for scope in ("run", "frame", "movement", "gait_cycle"):
+            s = e.summary(scope) or {}
+            for k, v in s.items():
+                r[f"{k}_per_{scope}" if scope != "run" else k] = v
+        rows.append(r)
+    return pd.DataFrame(rows)
+
+
+def andpool_range_table(run_dir=None, profile="cmos14nm", *, counters: Counters | None = None):
+    """How the Andpool's energy per frame depends on what is assumed (a DataFrame).
+
+    Rows: the paper's literal reading (3600 AND gates x 6 transistors x ~1 fJ), the reading that
+    reaches its 2-3 nJ (3600 x 100 x 6 x ~1 fJ), the logic model with every gate and input toggling
+    every frame (activity 1), and -- given a run -- the logic model on that run's activity.
+    """
+    import pandas as pd
+
+    from neuromap.energy.counters import collect
+
+    prof = profile if isinstance(profile, Profile) else load_profile(profile)
+    lg = prof.andpool_logic
+    if lg is None:
+        raise UserError(f"{prof.path}: profile has no [andpool_logic]")
+    blocks, bi = 3600, 100
+    c = None
+    if counters is not None or run_dir is not None:
+        c = counters if counters is not None else collect(run_dir)
+        blocks, bi = c.n_blocks, c.block_inputs
+    g = lg.gates(bi)
+    rows = [
+        {"scenario": "paper, literal: 3600 AND gates x 6 transistors, each switching ~1 fJ",
+         "label": "paper: 3600 gates x 6 T x 1 fJ", "gates": 3600,
+         "transistors": 3600 * 6, "c_transistor_f": None, "vdd_v": None, "activity": 1.0,
+         "energy_per_frame_j": 3600 * 6 * 1e-15, "energy_per_frame_low_j": 3600 * 6 * 1e-15,
+         "energy_per_frame_high_j": 3600 * 6 * 1e-15, "source": "paper Sec. IV ('3600 AND gates that consist of six transistors each', 'fJ-level')"},
+        {"scenario": "paper's 2-3 nJ: 3600 blocks x 100 inputs x 6 transistors x ~1 fJ, all switching",
+         "label": "paper's 2-3 nJ: 3600 x 100 x 6 T x 1 fJ", "gates": 3600 * 100,
+         "transistors": 3600 * 100 * 6, "c_transistor_f": None, "vdd_v": None, "activity": 1.0,
+         "energy_per_frame_j": 3600 * 100 * 6 * 1e-15, "energy_per_frame_low_j": 3600 * 100 * 6 * 1e-15,
+         "energy_per_frame_high_j": 3600 * 100 * 6 * 1e-15, "source": "DESIGN.md sec. 3: the only reading that reaches 2-3 nJ"},
+    ]
+    full = {w: 2 * blocks * g * lg.gate_toggle_energy(w) + 2 * blocks * bi * lg.input_toggle_energy(w)
+            for w in ("typical", "low", "high")}
+    rows.append({"scenario": f"{prof.name}: every gate and input toggles every frame (upper bound)",
+                 "label": f"{prof.name}: every gate toggles", "gates": blocks * g,
+                 "transistors": int(blocks * g * lg.transistors_per_gate), "c_transistor_f": lg.c_transistor.typical,
+                 "vdd_v": lg.vdd.typical, "activity": 1.0, "energy_per_frame_j": full["typical"],
+                 "energy_per_frame_low_j": full["low"], "energy_per_frame_high_j": full["high"],
+                 "source": f"{lg.c_transistor.source}; {lg.vdd.source}"})
+    if c is not None:
+        e = account(c, prof)
+        T = max(c.n_frames, 1)
+        a_typ = e.andpool[0] / T / full["typical"] if full["typical"] else 0.0
+        rows.append({"scenario": f"{prof.name} on this run's activity (mean per frame)",
+                     "label": f"{prof.name}: this run's activity", "gates": blocks * g,
+                     "transistors": int(blocks * g * lg.transistors_per_gate), "c_transistor_f": lg.c_transistor.typical,
+                     "vdd_v": lg.vdd.typical, "activity": a_typ, "energy_per_frame_j": e.andpool[0] / T,
+                     "energy_per_frame_low_j": e.andpool[1] / T, "energy_per_frame_high_j": e.andpool[2] / T,
+                     "source": f"{c.total('i0_lit') / T:.4g} lit I0 and {c.total('input_spikes') / T:.4g} lit I10 pixels per frame; "
+                               f"partial_block_activity {lg.partial_block_activity.low:g}-{lg.partial_block_activity.high:g}"})
+    return pd.DataFrame(rows)
+
+
+def energy_report_tables(*run_dirs, profiles=SHIPPED, include_static: bool = False, noise_levels=None) -> dict:
+    """Every table the report shows, for the first run dir (and, given several, energy vs noise).
+
+    Returns ``{"totals", "breakdown", "claims", "andpool_range"[, "vs_noise"]}`` of DataFrames.
+    """
+    from neuromap.energy.counters import collect
+
+    if not run_dirs:
+        raise UserError("energy_report_tables needs at least one run directory")
+    c = collect(run_dirs[0])
+    out = {"totals": profile_totals_table(None, profiles, include_static=include_static, counters=c),
+           "breakdown": breakdown_table(None, profiles, include_static=include_static, counters=c),
+           "andpool_range": andpool_range_table(None, counters=c)}
+    if c.movements:
+        out["claims"] = judge_claims(None, [p for p in profiles], counters=c)
+    if len(run_dirs) > 1:
+        out["vs_noise"] = energy_vs_noise_table(run_dirs, noise_levels, profiles=profiles)
+    return out
+
+
+def noise_level(run_dir) -> float | None:
+    """The noise level (Hz per pixel) a run's recording was made with, if recorded anywhere."""
+    import json
+
+    s = json.loads((Path(run_dir) / "summary.json").read_text())
+    for k in ("noise_hz", "noise"):
+        if isinstance(s.get(k), (int, float)):
+            return float(s[k])
+    rec = s.get("recording")
+    if isinstance(rec, str):
+        from neuromap.events.truth import truth_path
+
+        tp = truth_path(rec)
+        if tp.is_file():
+            params = json.loads(tp.read_text()).get("params", {})
+            for k in ("noise_hz", "noise"):
+                if isinstance(params.get(k), (int, float)):
+                    return float(params[k])
+    return None
+
+
+def energy_vs_noise_table(run_dirs, noise_levels=None, profiles=SNN_PROFILES, *, include_static: bool = False):
+    """Energy per leg movement for several runs that differ in DVS noise (one row per run x profile)."""
+    import pandas as pd
+
+    from neuromap.energy.counters import collect
+
+    run_dirs = list(run_dirs)
+    if noise_levels is None:
+        noise_levels = [noise_level(r) for r in run_dirs]
+    if len(noise_levels) != len(run_dirs):
+        raise UserError("energy vs noise: one noise level per run directory")
+    rows = []
+    for r, nz in zip(run_dirs, noise_levels):
+        if nz is None:
+            raise UserError(f"{r}: no noise level recorded (summary.json 'noise_hz' or the recording's truth params)")
+        c = collect(r)
+        for p in profiles:
+            e = account(c, p, include_static=include_static)
+            s = e.summary("movement") or e.summary("frame")
+            rows.append({"run_dir": str(r), "noise_hz": nz, "profile": e.profile.name,
+                         "scope": "movement" if c.movements else "frame", "events": c.total("events"),
+                         "input_spikes": c.total("input_spikes"), "output_spikes": c.total("output_spikes"),
+                         **{k: v for k, v in s.items()}})
+    return pd.DataFrame(rows).sort_values(["profile", "noise_hz"], ignore_index=True)
+
+

@@ -1,0 +1,128 @@
+"""Energy figures (headless matplotlib): per-profile breakdown, energy vs noise, Andpool range.
+
+Each function takes ``path=`` (saves a PNG there and closes the figure) and returns the Figure.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from neuromap.energy.account import account, scope_divisors
+from neuromap.energy.counters import Counters
+from neuromap.energy.profile import SHIPPED, SNN_PROFILES
+from neuromap.energy.tables import andpool_range_table, energy_vs_noise_table
+from neuromap.energy.units import fmt_j as _fmt_j
+
+
+def plot_breakdown(run_dir, path=None, profiles=SHIPPED, *, scope: str = "movement", include_static: bool = False,
+                   counters: Counters | None = None):
+    """Figure: energy per ``scope`` for each profile, stacked by component (log-scale totals on the left,
+    shares on the right). Saves to ``path`` when given; returns the Figure."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    from neuromap.energy.counters import collect
+
+    c = counters if counters is not None else collect(run_dir)
+    if not scope_divisors(c).get(scope):
+        scope = "frame"
+    es = [account(c, p, include_static=include_static) for p in profiles]
+    comps = []
+    for e in es:
+        for l in e.lines + ([e.static] if e.include_static and e.static else []):
+            if l.name not in comps:
+                comps.append(l.name)
+    cmap = plt.get_cmap("tab20")
+    colors = {n: cmap(i % 20) for i, n in enumerate(comps)}
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 0.6 * len(es) + 2.2), sharey=True)
+    names = [e.profile.name for e in es]
+    y = np.arange(len(es))
+    for i, e in enumerate(es):
+        div = e.scope_divisors()[scope]
+        t, lo, hi = (v / div for v in e.total)
+        ax1.barh(i, t, color="0.55")
+        ax1.errorbar(t, i, xerr=[[t - lo], [hi - t]], fmt="none", ecolor="k", capsize=3)
+        ax1.text(max(t, hi) * 1.2, i, _fmt_j(t), va="center", fontsize=8)
+        left = 0.0
+        lines = e.lines + ([e.static] if e.include_static and e.static else [])
+        tot = sum(l.energy_j for l in lines) or 1.0
+        for l in lines:
+            share = l.energy_j / tot
+            if share > 0:
+                ax2.barh(i, share, left=left, color=colors[l.name], label=l.name)
+                left += share
+    ax1.set_xscale("log")
+    ax1.set_xlim(right=ax1.get_xlim()[1] * 8)
+    ax1.set_yticks(y, names)
+    ax1.invert_yaxis()
+    ax1.set_xlabel(f"energy per {scope.replace('_', ' ')} (J, typical; bars: low-high)")
+    ax2.set_xlabel("share by component")
+    ax2.set_xlim(0, 1)
+    h, lab = ax2.get_legend_handles_labels()
+    uniq = dict(zip(lab, h))
+    ax2.legend(uniq.values(), uniq.keys(), fontsize=7, loc="center left", bbox_to_anchor=(1.0, 0.5))
+    fig.suptitle(f"Energy by profile ({c.phase} phase, {'with' if include_static else 'without'} static power)")
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=120, bbox_inches="tight")
+        plt.close(fig)
+    return fig
+
+
+def plot_energy_vs_noise(run_dirs, path=None, noise_levels=None, profiles=SNN_PROFILES, *, include_static: bool = False):
+    """Figure: energy per leg movement (total, typical with low-high band) vs noise level, one line per
+    profile. Saves to ``path`` when given; returns the Figure."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    df = energy_vs_noise_table(run_dirs, noise_levels, profiles, include_static=include_static)
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for p, g in df.groupby("profile", sort=False):
+        ax.plot(g["noise_hz"], g["total_j"], marker="o", label=p)
+        ax.fill_between(g["noise_hz"], g["total_j_low"], g["total_j_high"], alpha=0.15)
+    ax.set_yscale("log")
+    ax.set_xlabel("DVS noise (events per pixel per second)")
+    ax.set_ylabel(f"energy per {df['scope'].iloc[0]} (J)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=120, bbox_inches="tight")
+        plt.close(fig)
+    return fig
+
+
+def plot_andpool_range(run_dir=None, path=None, *, counters: Counters | None = None):
+    """Figure: the Andpool energy per frame under each assumption of :func:`andpool_range_table`."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    df = andpool_range_table(run_dir, counters=counters)
+    fig, ax = plt.subplots(figsize=(9, 0.7 * len(df) + 1.5))
+    y = np.arange(len(df))
+    t = df["energy_per_frame_j"].to_numpy(float)
+    lo = df["energy_per_frame_low_j"].to_numpy(float)
+    hi = df["energy_per_frame_high_j"].to_numpy(float)
+    ax.barh(y, t, color="tab:orange")
+    ax.errorbar(t, y, xerr=[t - lo, hi - t], fmt="none", ecolor="k", capsize=3)
+    for i, v in enumerate(t):
+        ax.text(max(v, hi[i]) * 1.2, i, _fmt_j(v), va="center", fontsize=8)
+    ax.axvspan(2e-9, 3e-9, color="tab:red", alpha=0.15, label="paper's claim: 2-3 nJ")
+    ax.set_xscale("log")
+    ax.set_xlim(right=ax.get_xlim()[1] * 8)
+    ax.set_yticks(y, list(df["label"]), fontsize=8)
+    ax.invert_yaxis()
+    ax.set_xlabel("Andpool energy per 40 ms frame (J)")
+    ax.legend(fontsize=8, loc="lower right")
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=120, bbox_inches="tight")
+        plt.close(fig)
+    return fig
+
+
