@@ -2,7 +2,9 @@
 
 Each command module defines ``add_parser(subparsers)`` (which sets ``func``) and does its work in
 the library. Bad input anywhere raises :class:`neuromap.errors.UserError`: it is printed as one
-``error: ...`` line on stderr and the process exits with code 2, with no traceback.
+``error: ...`` line on stderr and the process exits with code 2, with no traceback. A failure of
+the tool itself (:class:`neuromap.errors.ToolError`: a backend crashed or is missing, a Lava run
+passed ``--deadline``) prints one ``error: ...`` line per failure and exits with code 3.
 """
 from __future__ import annotations
 
@@ -10,7 +12,7 @@ import argparse
 import importlib
 import sys
 
-from neuromap.errors import UserError
+from neuromap.errors import ToolError, UserError
 
 #: Subcommands, in the order they are listed by --help (module name in neuromap.commands).
 COMMANDS = ("synth", "info", "train", "imitate", "validate", "energy", "report", "demo")
@@ -43,6 +45,10 @@ def main(argv: list[str] | None = None) -> int:
         args = build_parser().parse_args(argv)
         rc = args.func(args)
         return int(rc or 0)
+    except ToolError as exc:  # a backend failed, a deadline passed: exit 3 (before UserError)
+        for line in exc.lines:
+            print(f"error: {line}", file=sys.stderr)
+        return ToolError.exit_code
     except UserError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return UserError.exit_code

@@ -8,7 +8,10 @@ from neuromap.snn import get_backend
 from neuromap.snn import reference as ref
 from neuromap.snn.reference import NeuronState
 
-b2b = pytest.importorskip("neuromap.snn.brian2_backend")
+from nm_deps import require  # noqa: E402
+
+require("brian2", "Brian2")
+b2b = require("neuromap.snn.brian2_backend")
 
 RTOL = 1e-9
 
@@ -121,7 +124,11 @@ def test_compiled_targets_give_the_same_result(cfg, target):
     if target == "cpp_standalone" and os.environ.get("NEUROMAP_SLOW_TESTS") != "1":
         pytest.skip("cpp_standalone compiles a C++ project per run (20-60 s): set NEUROMAP_SLOW_TESTS=1")
     if target not in b2b.available_targets():
-        pytest.skip(f"Brian2 target {target} not available here")
+        from nm_deps import ALLOW_ENV, allowed
+
+        if allowed():
+            pytest.skip(f"Brian2 target {target} not available here; skipped because {ALLOW_ENV}=1")
+        pytest.fail(f"Brian2 target {target} not available here (no working compiler?)", pytrace=False)
     rng, frames, w = _inputs(cfg, T=120)
     labels = rng.integers(0, cfg.n_neurons + 1, len(frames))
     wa, wb = w.copy(), w.copy()

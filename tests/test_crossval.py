@@ -12,6 +12,7 @@ from neuromap.events import Recording, make_events
 from neuromap.events.io import write_recording
 from neuromap.snn import get_backend
 from neuromap.snn.reference import SnnRun
+from nm_deps import require_backend
 from neuromap.events.truth import GroundTruth, save_truth
 
 
@@ -137,10 +138,7 @@ def drift_case():
 @pytest.mark.parametrize("backend", ["numpy", "brian2", "lava", "lava-fixed"])
 def test_backend_drift(backend):
     cfg, frames, w = drift_case()
-    try:
-        be = get_backend(backend)
-    except UserError as exc:
-        pytest.skip(str(exc))
+    be = require_backend(backend)
     r = be.run(frames, w, cfg)
     got = [np.flatnonzero(r.spikes[:, j]).tolist() for j in range(6)]
     if backend == "lava-fixed":  # quantized mapping: same spike count, each within one step
@@ -201,17 +199,23 @@ def test_validate_command(tmp_path, monkeypatch, capsys):
         return real(name)
 
     monkeypatch.setattr(snn, "get_backend", fake)
+    # a backend that is missing fails the command: exit 3, one error line for it, nothing written
     rc = main(["validate", str(rec), "--model", str(model), "--out", str(out), "--backends", "numpy,brian2,lava"])
+    assert rc == 3 and not out.exists()
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("error:")]
+    assert err == ["error: validate: backend lava is not available: backend 'lava' is not built yet in this "
+                   "version of neuromap"]
+    rc = main(["validate", str(rec), "--model", str(model), "--out", str(out), "--backends", "numpy,brian2"])
     assert rc == 0
     res = json.loads((out / "crossval.json").read_text())
     assert res["n_steps"] == len(frames) and res["input_spikes"] == int(frames.sum())
-    assert "not built" in res["missing"]["lava"]
+    assert res["missing"] == {}
     p = crossval.pair(res, "numpy", "brian2")
     assert p["identical_spikes"] and p["v_mV"]["max_rel"] < 1e-9
     assert res["backends"]["numpy"]["spikes_per_neuron"] == [2, 1, 1, 1, 1, 2]  # DRIFT_EXPECTED up to step 80
     assert res["backends"]["numpy"]["gait"]["movements"] == 3
     assert (out / "crossval.md").exists() and (out / "figures" / "crossval_traces.png").exists()
-    assert "skipped" in capsys.readouterr().err
+    assert "error:" not in capsys.readouterr().err
 
 
 def test_validate_bad_input(tmp_path, capsys):
@@ -234,10 +238,7 @@ def test_validate_all_backends_and_loihi_check(tmp_path):
     _tiny_recording(rec, cfg)
     model = _model_dir(tmp_path, cfg, w)
     for b in ("lava", "lava-fixed"):
-        try:
-            get_backend(b)
-        except UserError as exc:
-            pytest.skip(str(exc))
+        require_backend(b)
     res = crossval.validate_to_dir(rec, model, tmp_path / "cv")
     assert set(res["backends"]) == {"numpy", "brian2", "lava", "lava-fixed"}
     for a, b in (("numpy", "brian2"), ("numpy", "lava"), ("brian2", "lava")):

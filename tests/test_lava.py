@@ -3,7 +3,9 @@ implement. Each Lava network costs ~2-3 s (start-up), so the inputs are short an
 import numpy as np
 import pytest
 
-pytest.importorskip("lava")
+from nm_deps import require  # noqa: E402
+
+require("lava", "lava-nc")
 
 from neuromap import pooling  # noqa: E402
 from neuromap.lava_net import runner as lava_runner  # noqa: E402

@@ -6,7 +6,9 @@ import json
 import numpy as np
 import pytest
 
-pytest.importorskip("lava")
+from nm_deps import require  # noqa: E402
+
+require("lava", "lava-nc")
 
 from neuromap.loihi import mapping as M  # noqa: E402
 from neuromap import pooling  # noqa: E402

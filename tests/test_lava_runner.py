@@ -13,7 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("lava")
+from nm_deps import require  # noqa: E402
+
+require("lava", "lava-nc")
 
 from neuromap.lava_net import runner as LR  # noqa: E402
 from neuromap.errors import UserError  # noqa: E402

@@ -2,7 +2,12 @@
 import numpy as np
 import pytest
 
-from neuromap.loihi.emulation import (compare_integer_runs, effective_weights, loihi_integer_reference,
+from nm_deps import require
+
+require("brian2", "Brian2")
+require("brian2_loihi", "brian2-loihi")
+
+from neuromap.loihi.emulation import (compare_integer_runs, effective_weights, loihi_integer_reference,  # noqa: E402
                                       run_loihi_emulation)
 
 
@@ -90,7 +95,7 @@ def test_no_input_spikes():
 def test_lava_fixed_point_lif_matches_reference_and_brian2_loihi():
     """Lava's RingBuffer -> Dense -> LIF (fixed_pt, bit-accurate) is the 'lava' convention with
     delay=1 and du_offset=1; for non-negative weights and exponent it equals brian2-loihi too."""
-    lava = pytest.importorskip("lava")  # noqa: F841
+    require("lava", "lava-nc")
     from lava.magma.core.run_conditions import RunSteps
     from lava.magma.core.run_configs import Loihi2SimCfg
     from lava.proc.dense.process import Dense

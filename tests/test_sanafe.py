@@ -6,7 +6,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-pytest.importorskip("sanafe")
+from nm_deps import require  # noqa: E402
+
+require("sanafe", "SANA-FE (sanafe)")
 
 from neuromap.energy.profile import load_profile  # noqa: E402
 from neuromap.errors import UserError  # noqa: E402

@@ -1,4 +1,4 @@
-"""Helpers shared by the subcommands: the --roi argument and progress bars."""
+"""Helpers shared by the subcommands: the --roi and --deadline arguments and progress bars."""
 from __future__ import annotations
 
 import sys
@@ -7,6 +7,13 @@ import sys
 def add_roi_arg(p) -> None:
     p.add_argument("--roi", default=None, metavar="auto|X,Y,W,H",
                    help="region of interest on the sensor (default: the model's; 'auto' finds the robot)")
+
+
+def add_deadline_arg(p) -> None:
+    p.add_argument("--deadline", type=float, default=None, metavar="SECONDS",
+                   help="wall-clock limit for the command's Lava runs together (host work not counted): past it "
+                        "every Lava worker is stopped, "
+                        "nothing is written to --out, one error: line, exit code 3")
 
 
 def progress_bar(total, desc, unit, quiet=False):

@@ -1,7 +1,7 @@
 """``neuromap imitate REC --model MODEL_DIR --out RUN_DIR``: drive the student from video alone."""
 from __future__ import annotations
 
-from neuromap.commands._common import add_roi_arg
+from neuromap.commands._common import add_deadline_arg, add_roi_arg
 from neuromap.snn import BACKENDS
 
 
@@ -13,6 +13,7 @@ def add_parser(sub) -> None:
     p.add_argument("--out", required=True, help="run directory to write")
     p.add_argument("--backend", default="numpy", choices=BACKENDS)
     add_roi_arg(p)
+    add_deadline_arg(p)
     p.set_defaults(func=run)
 
 
@@ -21,7 +22,8 @@ def run(args) -> int:
 
     from neuromap.workflows.imitate import imitate_to_dir
 
-    summary = imitate_to_dir(args.recording, args.model, args.out, backend=args.backend, roi=args.roi)
+    summary = imitate_to_dir(args.recording, args.model, args.out, backend=args.backend, roi=args.roi,
+                             deadline_s=args.deadline)
     g = summary.get("gait")
     msg = f"{summary['output_spikes']} output spikes"
     if g:

@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 
-from neuromap.commands._common import add_roi_arg, progress_bar
+from neuromap.commands._common import add_deadline_arg, add_roi_arg, progress_bar
 from neuromap.snn import BACKENDS
 
 
@@ -12,6 +12,7 @@ def add_parser(sub) -> None:
     p.add_argument("recording")
     p.add_argument("--out", required=True, help="model directory to write (weights.npz, model.toml, training.json)")
     add_roi_arg(p)
+    add_deadline_arg(p)
     p.add_argument("--backend", default="numpy", choices=BACKENDS)
     p.add_argument("--config", default="hexapod_gait", help="model spec: shipped name or TOML path")
     p.add_argument("--max-loops", type=int, default=None, help="cap on passes (default: the model's max_loops)")
@@ -39,7 +40,9 @@ def run(args) -> int:
     pre = preprocess_path(args.recording, cfg, roi_from_arg(args.roi, args.recording, cfg.and_block))
     cfg = cfg.replace(roi=pre.roi)
     loops = args.max_loops or cfg.max_loops
-    with progress_bar(loops, "training", "loop", args.quiet) as bar:
+    from neuromap.lava_net.runner import command_deadline
+
+    with command_deadline(args.deadline), progress_bar(loops, "training", "loop", args.quiet) as bar:
         def tick(sc):
             bar.update(1)
             bar.set_postfix(hit=f"{sc.hits}/{sc.movements}", false=sc.false_spikes)

@@ -2,7 +2,7 @@
 frames and compare them pairwise (``crossval.json`` + ``crossval.md``/``.html`` report)."""
 from __future__ import annotations
 
-from neuromap.commands._common import add_roi_arg
+from neuromap.commands._common import add_deadline_arg, add_roi_arg
 
 
 def add_parser(sub) -> None:
@@ -19,6 +19,7 @@ def add_parser(sub) -> None:
     p.add_argument("--no-loihi-check", action="store_true",
                    help="skip re-running the lava-fixed integer parameters on brian2-loihi")
     add_roi_arg(p)
+    add_deadline_arg(p)
     p.set_defaults(func=run)
 
 
@@ -32,7 +33,8 @@ def run(args) -> int:
 
     backends = [b.strip() for b in args.backends.split(",") if b.strip()]
     result = validate_to_dir(args.recording, args.model, args.out, backends=backends, roi=args.roi,
-                             brian2_target=args.brian2_target, loihi=not args.no_loihi_check, log=log)
+                             brian2_target=args.brian2_target, loihi=not args.no_loihi_check, log=log,
+                             deadline_s=args.deadline)
     for line in summary_lines(result):
         log(line)
     log(f"wrote {args.out}/crossval.json and crossval.md")

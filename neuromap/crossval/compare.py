@@ -496,16 +496,28 @@ def write(out_dir, result: dict, runs: Mapping[str, SnnRun], *, movements=None, 
 # neuromap validate
 
 def validate_to_dir(recording, model_dir, out_dir, *, backends=None, roi=None, brian2_target: str | None = None,
-                    loihi: bool = True, log: Callable[[str], None] | None = None) -> dict:
+                    loihi: bool = True, log: Callable[[str], None] | None = None,
+                    deadline_s: float | None = None) -> dict:
     """``neuromap validate``: run ``backends`` (default all four) on the input frames of
     ``recording`` with the trained model in ``model_dir``, compare them pairwise (plus the Loihi
     check of the lava-fixed run when ``loihi``), write ``crossval.json`` and the report into
-    ``out_dir``. A backend that is not built, or fails, is left out with a note; fewer than two
-    runs is an error."""
+    ``out_dir``. ``deadline_s`` bounds the Lava runs (:func:`neuromap.lava_net.runner.command_deadline`).
+    A backend that is missing or fails makes the whole command fail
+    (:class:`~neuromap.errors.ToolError`, exit code 3, one line per failed backend, after the other
+    backends ran) and nothing is written to ``out_dir``."""
+    from neuromap.lava_net.runner import command_deadline
+
+    with command_deadline(deadline_s):
+        return _validate(recording, model_dir, out_dir, backends=backends, roi=roi, brian2_target=brian2_target,
+                         loihi=loihi, log=log)
+
+
+def _validate(recording, model_dir, out_dir, *, backends, roi, brian2_target, loihi, log) -> dict:
     import time
 
     from neuromap.frames.roi import roi_from_arg
-    from neuromap.errors import UserError
+    from neuromap.errors import ToolError, UserError
+    from neuromap.lava_net.runner import DeadlinePassed
     from neuromap.preprocess import input_frames, load_trained
     from neuromap.snn import BACKENDS, get_backend
     from neuromap.events.truth import load_truth
@@ -523,29 +535,32 @@ def validate_to_dir(recording, model_dir, out_dir, *, backends=None, roi=None, b
     if frames.shape[1] != w.shape[1]:
         raise UserError(f"region of interest {pre.roi} gives {frames.shape[1]} inputs; the model has {w.shape[1]}")
     runs, notes, timing = {}, {}, {}
+    failures = []
     fixed_raw = None
     for name in dict.fromkeys(backends):
         try:
             be = get_backend(name)
-        except UserError as exc:
-            notes[name] = f"skipped: {exc}"
-            log(f"{name}: {notes[name]}")
+        except UserError as exc:  # not installed / not built: a failure, never a silent skip
+            failures.append(f"validate: backend {name} is not available: {exc}")
+            log(failures[-1])
             continue
         kw = {"target": brian2_target} if name == "brian2" and brian2_target else {}
         t0 = time.perf_counter()
         try:
             r = be.run(frames, w, cfg, **kw)
-        except Exception as exc:  # noqa: BLE001 - one backend failing must not hide the others
-            notes[name] = f"failed: {type(exc).__name__}: {' '.join(str(exc).split())}"
-            log(f"{name}: {notes[name]}")
+        except DeadlinePassed:
+            raise
+        except Exception as exc:  # noqa: BLE001 - run the others, then fail listing every failure
+            failures.append(f"validate: backend {name} failed: {type(exc).__name__}: {' '.join(str(exc).split())}")
+            log(failures[-1])
             continue
         timing[name] = time.perf_counter() - t0
         runs[name] = SnnRun(np.asarray(r.spikes, bool), np.asarray(r.v, np.float64), np.asarray(r.g, np.float64))
         if name == "lava-fixed":
             fixed_raw = r
         log(f"{name}: {int(r.spikes.sum())} output spikes in {timing[name]:.2f} s")
-    if len(runs) < 2:
-        raise UserError("validate: fewer than two backends ran (" + "; ".join(f"{k} {v}" for k, v in notes.items()) + ")")
+    if failures:
+        raise ToolError(f"{len(failures)} backend(s) failed", lines=failures)
     movements = truth.movements if truth is not None else None
     result = compare(runs, cfg.dt, movements=movements, v_thresh=cfg.v_thresh,
                      refractory_steps=cfg.refractory_steps, notes=notes)
@@ -555,8 +570,9 @@ def validate_to_dir(recording, model_dir, out_dir, *, backends=None, roi=None, b
     if loihi and fixed_raw is not None:
         try:
             result["loihi_check"] = loihi_check(frames, w, fixed_raw)
-        except Exception as exc:  # noqa: BLE001
-            result["loihi_check"] = {"done": False, "why": f"brian2-loihi failed: {type(exc).__name__}: {exc}"}
+        except Exception as exc:  # noqa: BLE001 - brian2-loihi missing or failing is a failure too
+            raise ToolError(f"validate: the Loihi check (lava-fixed on brian2-loihi) failed: "
+                            f"{type(exc).__name__}: {exc} (--no-loihi-check leaves it out)") from None
         log("Loihi check (lava-fixed vs brian2-loihi): " + (
             ("identical" if result["loihi_check"]["identical"] else "DIFFERENT") if result["loihi_check"].get("done")
             else result["loihi_check"]["why"]))

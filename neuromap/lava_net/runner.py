@@ -22,6 +22,11 @@ process group, and the calling process supervises it:
   in the child notices within 0.5 s and stops the group itself.
 
 Only segments listed by the child's hook are removed, never other users' ``psm_*`` files.
+
+A command's ``--deadline SECONDS`` is set with :func:`command_deadline` around the whole command:
+its supervised runs together get ``SECONDS`` of wall time (each gets what is left, none once it is
+used up), so a command with several Lava runs (training passes, validate's backends) is bounded as
+a whole.
 """
 from __future__ import annotations
 
@@ -34,20 +39,62 @@ import tempfile
 import threading
 import time
 import traceback
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Callable
 
-from neuromap.errors import UserError
+from neuromap.errors import ToolError, UserError
 
 SHM_DIR = Path("/dev/shm")
 
 
-class LavaRunError(UserError):
-    """A Lava simulation failed (a model raised, the run passed its deadline, the child died)."""
+class LavaRunError(ToolError, UserError):
+    """A Lava simulation failed (a model raised, the run passed its deadline, the child died).
+
+    A :class:`~neuromap.errors.ToolError` (exit code 3 on the command line); also a
+    ``UserError`` for callers that catch every one-line error."""
 
 
 class LavaTerminated(KeyboardInterrupt):
     """The supervising process got SIGTERM during a Lava run (treated like Ctrl-C)."""
+
+
+class DeadlinePassed(LavaRunError):
+    """The command's ``--deadline`` passed during (or before) a Lava run."""
+
+
+_COMMAND_DEADLINE: list = []  # stack of budgets {"given": s, "used": s}
+
+
+@contextmanager
+def command_deadline(seconds: float | None):
+    """Bound the supervised Lava runs inside the ``with`` block to ``seconds`` of wall time
+    together (``None``: no bound): each run gets what its predecessors left, a run that would
+    start with nothing left fails at once. Host work between runs (framing, scoring) is not
+    counted. Nested budgets: each is charged, the tightest wins."""
+    if seconds is None:
+        yield
+        return
+    seconds = float(seconds)
+    if not seconds > 0:
+        raise UserError(f"--deadline must be a positive number of seconds, got {seconds:g}")
+    _COMMAND_DEADLINE.append({"given": seconds, "used": 0.0})
+    try:
+        yield
+    finally:
+        _COMMAND_DEADLINE.pop()
+
+
+def _command_deadline_left() -> tuple[float, float] | None:
+    """(seconds left, seconds given) of the tightest active budget, or None."""
+    if not _COMMAND_DEADLINE:
+        return None
+    return min((b["given"] - b["used"], b["given"]) for b in _COMMAND_DEADLINE)
+
+
+def _charge(seconds: float) -> None:
+    for b in _COMMAND_DEADLINE:
+        b["used"] += seconds
 
 
 def deadline_for(n_steps: int, *, steps_per_s: float = 40.0, overhead_s: float = 60.0) -> float:
@@ -315,13 +362,27 @@ def run_supervised(fn: Callable, *args, deadline_s: float | None = None, label: 
     pickled through a pipe.
     """
     global last_run
-    import_lava()  # in this process: every child forks with Lava already imported
     info = RunInfo()
     last_run = info
+    cmd = _command_deadline_left()
+    cmd_binding = False
+    if cmd is not None:
+        left, given = cmd
+        if left <= 0:
+            info.outcome = "deadline"
+            raise DeadlinePassed(f"{label}: the --deadline of {given:g} s (Lava run time) was used up "
+                                 "before this Lava run started")
+        if deadline_s is None or left < float(deadline_s):
+            deadline_s, cmd_binding = left, True
     t0 = time.monotonic()
+    import_lava()  # in this process: every child forks with Lava already imported
     deadline = None if deadline_s is None else t0 + float(deadline_s)
     ctx = mp.get_context("fork")
-    workdir = Path(tempfile.mkdtemp(prefix="neuromap-lava-"))
+    try:
+        workdir = Path(tempfile.mkdtemp(prefix="neuromap-lava-"))
+    except BaseException:
+        _charge(time.monotonic() - t0)
+        raise
     r, w = ctx.Pipe(duplex=False)
     proc = ctx.Process(target=_child_main, args=(w, str(workdir), fn, args, kwargs), daemon=False)
 
@@ -361,8 +422,11 @@ def run_supervised(fn: Callable, *args, deadline_s: float | None = None, label: 
                 break
             if deadline is not None and time.monotonic() > deadline:
                 info.outcome = "deadline"
-                raise LavaRunError(f"{label}: no result after {deadline_s:.0f} s (deadline); "
-                                   "the Lava workers were stopped")
+                if cmd_binding:
+                    raise DeadlinePassed(f"{label}: the --deadline of {cmd[1]:g} s passed; "
+                                         "the Lava workers were stopped")
+                raise DeadlinePassed(f"{label}: no result after {deadline_s:.0f} s (deadline); "
+                                     "the Lava workers were stopped")
         if msg is None:
             rep = _read_error(workdir)
             if rep is not None:
@@ -408,3 +472,4 @@ def run_supervised(fn: Callable, *args, deadline_s: float | None = None, label: 
         finally:
             shutil.rmtree(workdir, ignore_errors=True)
             info.wall_s = time.monotonic() - t0
+            _charge(info.wall_s)

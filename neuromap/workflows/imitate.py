@@ -17,7 +17,17 @@ from neuromap.task.student import simulate, write_csv
 from neuromap.events.truth import load_truth
 
 
-def imitate_to_dir(recording, model_dir, out_dir, *, backend: str = "numpy", roi=None) -> dict:
+def imitate_to_dir(recording, model_dir, out_dir, *, backend: str = "numpy", roi=None,
+                   deadline_s: float | None = None) -> dict:
+    """Run the trained model in ``model_dir`` on ``recording`` and write the run directory
+    ``out_dir``; ``deadline_s`` bounds its Lava runs (nothing is written when it passes)."""
+    from neuromap.lava_net.runner import command_deadline
+
+    with command_deadline(deadline_s):
+        return _imitate(recording, model_dir, out_dir, backend=backend, roi=roi)
+
+
+def _imitate(recording, model_dir, out_dir, *, backend: str, roi) -> dict:
     cfg, w = load_trained(model_dir)
     be = get_backend(backend)
     truth = load_truth(recording)
