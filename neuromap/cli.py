@@ -15,7 +15,7 @@ import sys
 from neuromap.errors import ToolError, UserError
 
 #: Subcommands, in the order they are listed by --help (module name in neuromap.commands).
-COMMANDS = ("synth", "info", "train", "imitate", "validate", "energy", "report", "demo")
+COMMANDS = ("synth", "info", "train", "imitate", "validate", "energy", "report", "demo", "sweep", "animate")
 
 
 class _Parser(argparse.ArgumentParser):

@@ -1,0 +1,38 @@
+"""``neuromap sweep SPEC.toml --out DIR``: run a grid of conditions as tasks on dask.distributed.
+
+The spec lists values of seed, noise_hz, pose, gait, backend, profile and model parameters; every
+combination is one cell with its own run directory under DIR/cells/. Finished cells are not
+recomputed when the sweep is rerun; a failed cell is recorded with its error and the sweep goes on.
+Writes DIR/results.csv, DIR/results.parquet and DIR/report.html (+ report.md). Format of the spec:
+neuromap.workflows.sweep (example: models/sweeps/example.toml).
+"""
+from __future__ import annotations
+
+
+def add_parser(sub) -> None:
+    import argparse
+
+    p = sub.add_parser("sweep", help="run a grid of conditions on dask.distributed; table + report page",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("spec", help="sweep spec (TOML)")
+    p.add_argument("--out", required=True, help="sweep directory (cells/, results.csv, results.parquet, report.html)")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--workers", type=int, default=None,
+                   help="worker processes of the LocalCluster started for the sweep (default: one per core)")
+    g.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run on an existing Dask scheduler (e.g. tcp://host:8786); its workers must see --out")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    import sys
+
+    from neuromap.errors import UserError
+    from neuromap.workflows.sweep import run_sweep
+
+    if args.workers is not None and args.workers < 1:
+        raise UserError("--workers must be >= 1")
+    res = run_sweep(args.spec, args.out, workers=args.workers, scheduler=args.scheduler)
+    print(f"sweep: {res['ok']}/{res['cells']} cells ok, {res['failed']} failed, {res['skipped']} skipped; "
+          f"wrote {res['table']} and {res['page']}", file=sys.stderr)
+    return 1 if res["failed"] else 0

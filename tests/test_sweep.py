@@ -1,0 +1,120 @@
+"""``neuromap sweep`` on a 2-worker LocalCluster: cells run as Dask tasks, a failing cell is recorded
+and the sweep goes on, a rerun skips finished cells, results land in one table (CSV + Parquet)
+and a report page; bad specs get exit 2 and one ``error:`` line with nothing written."""
+import json
+import subprocess
+import sys
+
+import pandas as pd
+import pytest
+
+from neuromap.cli import main
+from neuromap.workflows.sweep import load_spec
+
+SPEC = """
+[sweep]
+name = "two gaits, a valid and an impossible ROI size"
+[grid]
+gait = ["tripod", "wave"]
+[model]
+roi_size = [600, 900]   # 900x900 does not fit the 1280x800 sensor: training fails at run time
+"""
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "neuromap", *map(str, args)], capture_output=True, text=True)
+
+
+@pytest.mark.slow
+def test_sweep_on_two_workers_with_a_failing_cell_and_a_rerun(tmp_path, capsys):
+    spec = tmp_path / "spec.toml"
+    spec.write_text(SPEC)
+    out = tmp_path / "sweep"
+    rc = main(["sweep", str(spec), "--out", str(out), "--workers", "2"])
+    assert rc == 1  # failed cells are never an exit-0 success
+    err = capsys.readouterr().err
+    assert "running on 2 Dask worker(s)" in err and "2 ok, 2 failed, 0 skipped" in err
+    table = pd.read_csv(out / "results.csv")
+    assert len(table) == 4
+    pq = pd.read_parquet(out / "results.parquet")
+    assert list(pq.columns) == list(table.columns) and list(pq.cell) == list(table.cell)
+    assert list(pq.status) == list(table.status) and pq.hit_pct.equals(table.hit_pct)
+    ok = table[table.status == "ok"]
+    bad = table[table.status == "failed"]
+    assert sorted(ok.gait) == ["tripod", "wave"] and (ok["model.roi_size"] == 600).all()
+    assert (bad["model.roi_size"] == 900).all() and bad.error.str.contains("900x900 auto region").all()
+    assert (ok.hit_pct == 100).all() and (ok.false_pct == 0).all()
+    assert (ok.energy_per_movement_j > 0).all()
+    assert ok.worker_pid.nunique() >= 1 and not (ok.worker_pid == __import__("os").getpid()).any()
+    for cell in ok.cell:
+        d = out / "cells" / cell
+        for f in ("cell.json", "run/spikes.csv", "run/summary.json", "run/student.csv", "energy/energy.json"):
+            assert (d / f).is_file(), f
+    for cell in bad.cell:
+        rec = json.loads((out / "failed" / f"{cell}.json").read_text())
+        assert rec["status"] == "failed" and "UserError" in rec["error"] and "Traceback" in rec["traceback"]
+        assert not (out / "cells" / cell).exists()
+    html = (out / "report.html").read_text()
+    assert "Failed cells" in html and html.count("data:image/png;base64,") >= 1
+    assert not [p for p in out.rglob(".*staging*")]
+    stamps = {c: (out / "cells" / c / "cell.json").stat().st_mtime_ns for c in ok.cell}
+
+    rc = main(["sweep", str(spec), "--out", str(out), "--workers", "2"])
+    assert rc == 1
+    assert "2 ok, 2 failed, 2 skipped" in capsys.readouterr().err
+    assert {c: (out / "cells" / c / "cell.json").stat().st_mtime_ns for c in ok.cell} == stamps
+    assert pd.read_csv(out / "results.csv").drop(columns="error").equals(table.drop(columns="error"))
+
+
+def test_spec_grid_is_the_cartesian_product(tmp_path):
+    spec = tmp_path / "s.toml"
+    spec.write_text("""
+[grid]
+seed = [1, 2]
+noise_hz = [0.1, 1.0, 5.0]
+pose = ["centre", "A"]
+gait = ["tripod"]
+backend = ["numpy", "lava"]
+[poses.A]
+centre = [420, 380]
+rotation_deg = 30
+[model]
+v_thresh = [-0.052, -0.05]
+""")
+    s = load_spec(spec)
+    assert len(s.cells) == 2 * 3 * 2 * 2 * 2
+    assert len({c.id for c in s.cells}) == len(s.cells)
+    assert len({c.recording_key for c in s.cells}) == 2 * 3 * 2      # recordings shared across the rest
+    assert len({c.model_key for c in s.cells}) == 2 * 3 * 2 * 2
+    a = [c for c in s.cells if c.pose.name == "A"][0]
+    assert a.pose.centre == (420.0, 380.0) and a.pose.rotation_deg == 30.0
+    assert load_spec(spec).cells[5].id == s.cells[5].id              # ids are stable across loads
+
+
+@pytest.mark.parametrize("body, fragment", [
+    ("[grid]\ngait = ['gallop']\n", "grid.gait 'gallop'"),
+    ("[grid]\nbackend = ['loihi3']\n", "grid.backend 'loihi3'"),
+    ("[grid]\nspeed = [1]\n", "unknown grid key(s) speed"),
+    ("[grid]\nseed = []\n", "grid.seed must be a non-empty list"),
+    ("[grid]\npose = ['B']\n", "grid.pose 'B' is not defined"),
+    ("[model]\nv_thresh = [-0.02]\n", "v_rest < v_thresh < v_exc"),
+    ("[model]\nbogus = [1]\n", "unknown key(s) bogus"),
+    ("[grid]\nprofile = ['nosuchchip']\n", "nosuchchip"),
+    ("[grid\n", "not valid TOML"),
+])
+def test_bad_spec_exit_2_one_error_line_nothing_written(tmp_path, body, fragment):
+    spec = tmp_path / "bad.toml"
+    spec.write_text(body)
+    out = tmp_path / "out"
+    res = _cli("sweep", spec, "--out", out)
+    assert res.returncode == 2, res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error:") and fragment in lines[0], res.stderr
+    assert not out.exists()
+
+
+def test_sweep_help_and_missing_spec(tmp_path):
+    res = _cli("sweep", "--help")
+    assert res.returncode == 0 and "--scheduler" in res.stdout and "--workers" in res.stdout
+    res = _cli("sweep", tmp_path / "none.toml", "--out", tmp_path / "o")
+    assert res.returncode == 2 and res.stderr.startswith("error: sweep spec") and not (tmp_path / "o").exists()
