@@ -125,7 +125,7 @@ def _as_list(v, name: str, source: str) -> list:
 def load_spec(path) -> Spec:
     """Read and check a sweep spec; every bad value is a :class:`UserError` naming it."""
     from neuromap.config import load_model, model_from_dict
-    from neuromap.energy.account import load_profile
+    from neuromap.energy.profile import load_profile
     from neuromap.snn import BACKENDS
     from neuromap.toml_io import load_toml
 
