@@ -8,11 +8,10 @@ energy accounting needs and the I_body images the leg estimator needs.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
-from neuromap.config import ModelConfig, load_model
+from neuromap.config import ModelConfig
 from neuromap.errors import UserError
 from neuromap.events import Recording
 from neuromap.frames.binning import n_frames
@@ -166,41 +165,6 @@ def preprocess_path(path, cfg: ModelConfig, roi=None, *, chunk_events: int = 1_0
             raise UserError(msg if msg.startswith(str(path)) else f"{path}: {msg}") from None
         pre.meta.update(sensor_size=list(st.sensor_size), format=st.format)
     return pre
-
-
-def save_activity(pre: Preprocessed, path: Path) -> None:
-    """``activity.npz``: per-frame counts for the energy accounting (see neuromap.counters)."""
-    with open(path, "wb") as f:
-        np.savez_compressed(f, events_per_frame=pre.events_per_frame, i0_lit_per_frame=pre.i0_lit_per_frame,
-                            i10_lit_per_frame=pre.i10_lit_per_frame)
-
-
-def load_trained(model_dir: str | Path) -> tuple[ModelConfig, np.ndarray]:
-    """(cfg, w) of a trained model directory (``model.toml`` + ``weights.npz``), validated."""
-    d = Path(model_dir)
-    if not d.is_dir():
-        raise UserError(f"{d}: model directory not found")
-    for name in ("model.toml", "weights.npz"):
-        if not (d / name).is_file():
-            raise UserError(f"{d}: model directory lacks {name} (train one with 'neuromap train')")
-    cfg = load_model(d / "model.toml")
-    if cfg.roi == "auto":
-        raise UserError(f"{d / 'model.toml'}: a trained model must have an explicit roi [x, y, w, h]")
-    try:
-        with np.load(d / "weights.npz", allow_pickle=False) as z:
-            if "w" not in z.files:
-                raise UserError(f"{d / 'weights.npz'}: lacks array 'w'")
-            w = np.array(z["w"], dtype=np.float64)
-    except UserError:
-        raise
-    except Exception as exc:  # zip/npy decoding errors of a corrupt file
-        raise UserError(f"{d / 'weights.npz'}: not a readable weights file ({type(exc).__name__})") from None
-    if w.shape != (cfg.n_neurons, cfg.n_inputs):
-        raise UserError(f"{d / 'weights.npz'}: weights have shape {w.shape}, expected "
-                        f"({cfg.n_neurons}, {cfg.n_inputs}) for this model")
-    if not np.all(np.isfinite(w)):
-        raise UserError(f"{d / 'weights.npz'}: weights hold NaN or infinite values")
-    return cfg, w
 
 
 def input_frames(rec, cfg: ModelConfig, roi=None) -> tuple[np.ndarray, Preprocessed]:

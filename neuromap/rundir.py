@@ -1,98 +1,51 @@
-"""Atomic outputs: every file neuromap writes appears whole or not at all.
+r"""The model directory and the run directory: their schema, written and read here only.
 
-``atomic_path(path)`` yields a temporary path beside ``path`` and renames it into place only
-if the block finishes; ``OutputDir`` stages a whole set of files and moves them into ``--out``
-together at commit, so a failed command leaves ``--out`` exactly as it was.
+A **model directory** (``neuromap train REC --out MODEL_DIR``) holds
+
+* ``weights.npz``  ``w``: float (n_neurons, n_inputs), the trained weights
+* ``model.toml``   every parameter used (:meth:`neuromap.config.ModelConfig.to_toml`), the ROI
+  and the fitted leg priors included
+* ``training.json`` :func:`training_record`: ``iterations_to_converge``, ``loops``, ``converged``,
+  ``backend``, ``recording``, ``movements_source``, ``label_accuracy``, ``priors``, ``per_loop``
+* ``summary.json`` (phase ``train``), ``activity.npz``, ``spikes.csv`` as a run directory, plus
+  ``training_traces.npz`` (V, g and spikes of the first and last pass, labels, theta)
+
+A **run directory** (``neuromap imitate REC --model MODEL_DIR --out RUN_DIR``) holds
+
+* ``summary.json``  :func:`test_summary` (phase ``test``): dt, frame and event counts, ROI, sizes,
+  spike counts, the gait score when the recording has ground truth, the Loihi mapping for Lava runs
+* ``activity.npz``  per-frame ``events_per_frame``, ``i0_lit_per_frame``, ``i10_lit_per_frame``
+  (:func:`save_activity`)
+* ``spikes.csv``    ``step,time_s,neuron`` (neuron 1-based, :func:`spikes_table`)
+* ``input_spikes.npz`` ``s``: bool (T, n_inputs), the I10 frames fed to the SNN; ``traces.npz``
+  (``v``, ``g``); ``student.csv``, ``student_cycles.csv``, ``gait.png``
+
+A training directory is a run directory of phase ``train`` whose ``activity.npz`` covers one pass
+(``frames_per_loop``) while ``n_frames`` and ``spikes.csv`` span all ``loops`` passes.
+
+:func:`read_run_dir` validates a run or training directory into a :class:`RunDir` (one-line
+:class:`~neuromap.errors.UserError` naming the file for anything missing, malformed or
+inconsistent); :func:`load_trained` reads a model directory's (cfg, w).
 """
 from __future__ import annotations
 
-import contextlib
 import json
-import os
-import shutil
-import tempfile
+import math
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterator
+
+import numpy as np
+
+from neuromap.errors import UserError
+
+#: Files without which a directory has no activity counters.
+COUNTER_FILES = ("summary.json", "activity.npz")
+ACTIVITY_ARRAYS = ("events_per_frame", "i0_lit_per_frame", "i10_lit_per_frame")
 
 
-@contextlib.contextmanager
-def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
-    """Yield a temporary file path in the same folder; rename over ``path`` on success."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix or ".tmp", dir=path.parent)
-    os.close(fd)
-    tmp = Path(tmp)
-    try:
-        yield tmp
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-
-
-class OutputDir:
-    """Stage files for ``final`` in a hidden sibling folder; ``commit()`` renames each into place.
-
-    Use as a context manager: on an exception nothing is moved and the staging folder is removed.
-    """
-
-    def __init__(self, final: str | os.PathLike):
-        self.final = Path(final)
-        if self.final.exists() and not self.final.is_dir():
-            from neuromap.errors import UserError
-
-            raise UserError(f"--out {self.final} exists and is not a directory")
-        self.final.parent.mkdir(parents=True, exist_ok=True)
-        self.stage = Path(tempfile.mkdtemp(prefix=f".{self.final.name}.staging.", dir=self.final.parent))
-
-    def path(self, name: str) -> Path:
-        p = self.stage / name
-        p.parent.mkdir(parents=True, exist_ok=True)
-        return p
-
-    def write_text(self, name: str, text: str) -> Path:
-        p = self.path(name)
-        p.write_text(text, encoding="utf-8")
-        return p
-
-    def write_json(self, name: str, obj) -> Path:
-        return self.write_text(name, json.dumps(obj, indent=2, sort_keys=False, default=_json_default) + "\n")
-
-    def commit(self) -> Path:
-        self.final.mkdir(parents=True, exist_ok=True)
-        for src in sorted(self.stage.rglob("*")):
-            if src.is_file():
-                dst = self.final / src.relative_to(self.stage)
-                dst.parent.mkdir(parents=True, exist_ok=True)
-                os.replace(src, dst)
-        shutil.rmtree(self.stage, ignore_errors=True)
-        return self.final
-
-    def discard(self) -> None:
-        shutil.rmtree(self.stage, ignore_errors=True)
-
-    def __enter__(self) -> "OutputDir":
-        return self
-
-    def __exit__(self, exc_type, exc, tb) -> None:
-        if exc_type is None:
-            self.commit()
-        else:
-            self.discard()
-
-
-def save_npz(path: str | os.PathLike, **arrays) -> None:
-    """Compressed ``.npz`` at ``path`` (a staging path from :class:`OutputDir` or :func:`atomic_path`)."""
-    import numpy as np
-
-    with open(path, "wb") as f:
-        np.savez_compressed(f, **arrays)
-
-
+# ---- writing ---------------------------------------------------------------------------------
 def spikes_table(spikes, dt: float):
     """``spikes.csv`` rows ``step,time_s,neuron`` (neuron 1-based) of a (T, n) bool spike array."""
-    import numpy as np
     import pandas as pd
 
     step, neuron = np.nonzero(spikes)
@@ -100,13 +53,317 @@ def spikes_table(spikes, dt: float):
                          "neuron": (neuron + 1).astype(np.int64)})
 
 
-def _json_default(obj):
-    import numpy as np
+def save_activity(pre, path: Path) -> None:
+    """``activity.npz``: per-frame counts of a :class:`~neuromap.preprocess.Preprocessed` for the
+    energy accounting (see :mod:`neuromap.energy.counters`)."""
+    with open(path, "wb") as f:
+        np.savez_compressed(f, events_per_frame=pre.events_per_frame, i0_lit_per_frame=pre.i0_lit_per_frame,
+                            i10_lit_per_frame=pre.i10_lit_per_frame)
 
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, Path):
-        return str(obj)
-    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+def training_record(res, cfg, *, backend: str, recording, truth) -> dict:
+    """``training.json`` of a :class:`~neuromap.task.training.TrainingResult` (``cfg`` holds the fitted priors)."""
+    return {
+        "iterations_to_converge": res.iterations_to_converge,
+        "loops": res.loops,
+        "converged": res.iterations_to_converge is not None,
+        "backend": backend,
+        "recording": str(recording),
+        "movements_source": "ground truth" if truth is not None else "leg estimator",
+        "label_accuracy": res.label_accuracy,
+        "priors": {"mode": cfg.priors, "means_rad": list(cfg.prior_means), "widths_rad": list(cfg.prior_widths)},
+        "per_loop": res.per_loop,
+    }
+
+
+def train_summary(res, cfg, pre, *, backend: str, truth) -> dict:
+    """``summary.json`` of a training directory (phase ``train``)."""
+    T = pre.n_frames
+    return {
+        "backend": backend, "phase": "train", "dt": cfg.dt, "n_frames": T * res.loops,
+        "frames_per_loop": T, "loops": res.loops, "n_events": pre.n_events * res.loops,
+        "roi": list(pre.roi), "and_block": cfg.and_block, "n_neurons": cfg.n_neurons, "n_inputs": cfg.n_inputs,
+        "movements": int(len(truth.movements)) * res.loops if truth is not None else None,
+        "weight_updates": res.weight_updates, "synapse_updates": res.weight_updates * cfg.n_inputs,
+        "output_spikes": int(res.spikes.sum()),
+        "activity_note": "activity.npz covers one pass; training ran `loops` passes over it",
+    }
+
+
+def write_model_dir(out, res, cfg, pre, *, training: dict, summary: dict) -> None:
+    """Stage a model directory's files into ``out`` (an :class:`~neuromap.atomic.OutputDir`)."""
+    from neuromap.atomic import save_npz
+
+    save_npz(out.path("weights.npz"), w=res.w)
+    out.write_text("model.toml", cfg.to_toml())
+    out.write_json("training.json", training)
+    out.write_json("summary.json", summary)
+    save_activity(pre, out.path("activity.npz"))
+    spikes_table(res.spikes, cfg.dt).to_csv(out.path("spikes.csv"), index=False)
+    first, last = res.runs[0], res.runs[-1]
+    save_npz(out.path("training_traces.npz"), v_first=first.v, g_first=first.g, spikes_first=first.spikes,
+             v_last=last.v, g_last=last.g, spikes_last=last.spikes, labels=res.labels, theta=res.theta)
+
+
+def test_summary(run, cfg, pre, *, backend: str, recording, model_dir, truth, student, gait_score,
+                 latency_s: float, mapping: dict | None) -> dict:
+    """``summary.json`` of a test run directory (phase ``test``)."""
+    summary = {
+        "backend": backend, "phase": "test", "recording": str(recording), "model": str(model_dir),
+        "dt": cfg.dt, "n_frames": pre.n_frames, "n_events": pre.n_events,
+        "n_events_roi": int(pre.events_per_frame.sum()), "roi": list(pre.roi), "and_block": cfg.and_block,
+        "n_neurons": cfg.n_neurons, "n_inputs": cfg.n_inputs,
+        "input_spikes": int(pre.flat.sum()), "output_spikes": int(run.spikes.sum()),
+        "output_spikes_per_neuron": run.spikes.sum(axis=0).astype(int).tolist(),
+        "movements": int(len(truth.movements)) if truth is not None else None,
+        "student_cycles": len(student.cycles), "student_dropped_spikes": student.dropped,
+        "latency_allowance_s": latency_s,
+        "gait_name": truth.params.get("gait") if truth is not None else None,
+    }
+    if gait_score is not None:
+        summary["gait"] = gait_score
+    if mapping is not None:
+        summary["mapping"] = mapping
+    return summary
+
+
+def write_run_dir(out, run, cfg, pre, *, summary: dict, student) -> None:
+    """Stage a test run directory's files into ``out`` (an :class:`~neuromap.atomic.OutputDir`);
+    the caller adds ``gait.png``."""
+    import pandas as pd
+
+    from neuromap.atomic import save_npz
+    from neuromap.task.student import write_csv
+
+    spikes_table(run.spikes, cfg.dt).to_csv(out.path("spikes.csv"), index=False)
+    save_npz(out.path("input_spikes.npz"), s=pre.flat)
+    save_npz(out.path("traces.npz"), v=run.v, g=run.g)
+    save_activity(pre, out.path("activity.npz"))
+    write_csv(student, out.path("student.csv"))
+    pd.DataFrame(student.cycles, columns=["leg", "start_s", "end_s"]).to_csv(out.path("student_cycles.csv"),
+                                                                            index=False)
+    out.write_json("summary.json", summary)
+
+
+# ---- reading ---------------------------------------------------------------------------------
+@dataclass
+class RunDir:
+    """A validated run or training directory (see the module docstring)."""
+
+    path: Path
+    summary: dict
+    phase: str                      # "test" or "train"
+    dt: float
+    n_frames: int                   # frames of the phase (training: frames_per_loop * loops)
+    frames_per_loop: int
+    loops: int
+    n_neurons: int
+    n_inputs: int
+    and_block: int
+    roi: tuple
+    movements: int | None
+    gait: str | None
+    activity: dict                  # ACTIVITY_ARRAYS -> (frames_per_loop,) int64
+    spikes: np.ndarray              # (n_frames, n_neurons) bool
+    weight_updates: int = 0
+    synapse_updates: int = 0
+    input_spikes_file: Path | None = None
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def n_blocks(self) -> int:
+        return (self.roi[2] // self.and_block) * (self.roi[3] // self.and_block)
+
+
+def _bad(path: Path, msg: str):
+    raise UserError(f"{path}: {msg}")
+
+
+def _int(summary: dict, key: str, path: Path, *, minimum: int = 0, default=None) -> int:
+    v = summary.get(key, default)
+    if v is None:
+        _bad(path, f"lacks '{key}'")
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or float(v) != int(v) or int(v) < minimum:
+        _bad(path, f"'{key}' must be an integer >= {minimum}, got {v!r}")
+    return int(v)
+
+
+def _load_summary(run_dir: Path) -> dict:
+    p = run_dir / "summary.json"
+    try:
+        d = json.loads(p.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        _bad(p, f"not readable JSON ({type(exc).__name__})")
+    if not isinstance(d, dict):
+        _bad(p, "must hold a JSON object")
+    return d
+
+
+def _load_npz(path: Path, names: tuple) -> dict:
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            missing = [n for n in names if n not in z.files]
+            if missing:
+                _bad(path, f"lacks array(s) {', '.join(missing)}")
+            return {n: np.asarray(z[n]) for n in names}
+    except UserError:
+        raise
+    except Exception as exc:  # zip / npy decoding errors
+        _bad(path, f"not a readable .npz file ({type(exc).__name__})")
+
+
+def _load_spikes(path: Path, n_frames: int, n_neurons: int) -> np.ndarray:
+    out = np.zeros((n_frames, n_neurons), dtype=bool)
+    if not path.is_file():
+        _bad(path.parent, "run directory without counters (no spikes.csv)")
+    import pandas as pd
+
+    try:
+        df = pd.read_csv(path)
+    except pd.errors.EmptyDataError:
+        return out
+    except (ValueError, UnicodeDecodeError) as exc:
+        _bad(path, f"not a readable CSV ({type(exc).__name__})")
+    if not {"step", "neuron"} <= set(df.columns):
+        _bad(path, "needs columns step,time_s,neuron")
+    if len(df) == 0:
+        return out
+    try:
+        step = df["step"].to_numpy().astype(np.int64)
+        neuron = df["neuron"].to_numpy().astype(np.int64)
+    except (ValueError, TypeError):
+        _bad(path, "step and neuron must be integers")
+    if step.min() < 0 or step.max() >= n_frames:
+        _bad(path, f"spike step outside 0..{n_frames - 1}")
+    if neuron.min() < 1 or neuron.max() > n_neurons:
+        _bad(path, f"neuron outside 1..{n_neurons}")
+    out[step, neuron - 1] = True
+    return out
+
+
+def read_run_dir(run_dir: str | Path) -> RunDir:
+    """Read and validate a test run or training directory.
+
+    Raises :class:`UserError` ('run directory without counters') when summary.json or activity.npz
+    is missing, and a one-line UserError naming the file for anything malformed or inconsistent.
+    """
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise UserError(f"{run_dir}: run directory not found")
+    missing = [n for n in COUNTER_FILES if not (run_dir / n).is_file()]
+    if missing:
+        raise UserError(f"{run_dir}: run directory without counters (no {', '.join(missing)}; "
+                        "write one with 'neuromap imitate' or 'neuromap train')")
+    sp = run_dir / "summary.json"
+    s = _load_summary(run_dir)
+    phase = s.get("phase", "test")
+    if phase not in ("test", "train"):
+        _bad(sp, f"'phase' must be 'test' or 'train', got {phase!r}")
+    dt = s.get("dt")
+    if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not math.isfinite(dt) or dt <= 0:
+        _bad(sp, f"'dt' must be a positive number, got {dt!r}")
+    n_frames = _int(s, "n_frames", sp)
+    n_neurons = _int(s, "n_neurons", sp, minimum=1)
+    n_inputs = _int(s, "n_inputs", sp, minimum=1)
+    b = _int(s, "and_block", sp, minimum=1)
+    roi = s.get("roi")
+    if not (isinstance(roi, list) and len(roi) == 4 and all(isinstance(v, int) and not isinstance(v, bool) for v in roi)):
+        _bad(sp, f"'roi' must be [x, y, w, h] integers, got {roi!r}")
+    w, h = roi[2], roi[3]
+    if w <= 0 or h <= 0 or w % b or h % b:
+        _bad(sp, f"'roi' size {w}x{h} is not a positive multiple of and_block {b}")
+    n_blocks = (w // b) * (h // b)
+    if n_blocks != n_inputs:
+        _bad(sp, f"'n_inputs' {n_inputs} does not match the roi's {n_blocks} Andpool blocks")
+    loops = _int(s, "loops", sp, minimum=1, default=1) if phase == "train" else 1
+    per_loop = _int(s, "frames_per_loop", sp, default=n_frames // loops if loops else n_frames) if phase == "train" else n_frames
+    if per_loop * loops != n_frames:
+        _bad(sp, f"'n_frames' {n_frames} is not frames_per_loop {per_loop} x loops {loops}")
+    movements = s.get("movements")
+    if movements is not None:
+        movements = _int(s, "movements", sp)
+    gait = s.get("gait_name", s.get("gait"))
+    gait = gait if isinstance(gait, str) else None
+
+    ap = run_dir / "activity.npz"
+    act = _load_npz(ap, ACTIVITY_ARRAYS)
+    arrs = {}
+    for key, arr in act.items():
+        if arr.ndim != 1 or len(arr) != per_loop:
+            _bad(ap, f"'{key}' must have shape ({per_loop},), got {arr.shape}")
+        if arr.dtype.kind not in "iub" or (arr.size and arr.min() < 0):
+            _bad(ap, f"'{key}' must hold non-negative integers")
+        arrs[key] = arr.astype(np.int64)
+    i0, i10 = arrs["i0_lit_per_frame"], arrs["i10_lit_per_frame"]
+    if np.any(i10 > n_inputs) or np.any(i0 > w * h):
+        _bad(ap, "lit-pixel counts exceed the frame size")
+    if np.any(i0 < b * b * i10):
+        _bad(ap, f"i0_lit_per_frame < {b * b} x i10_lit_per_frame in some frame: every lit I10 pixel needs a fully lit block")
+
+    isp = run_dir / "input_spikes.npz"
+    isp_file = None
+    if isp.is_file():
+        inp = _load_npz(isp, ("s",))["s"]
+        if inp.shape != (per_loop, n_inputs):
+            _bad(isp, f"'s' must have shape ({per_loop}, {n_inputs}), got {inp.shape}")
+        if not np.array_equal(inp.reshape(per_loop, -1).astype(bool).sum(axis=1), i10):
+            _bad(isp, "input spikes disagree with activity.npz i10_lit_per_frame")
+        isp_file = isp
+
+    spikes = _load_spikes(run_dir / "spikes.csv", n_frames, n_neurons)
+    wu = _int(s, "weight_updates", sp, default=0) if phase == "train" else 0
+    su = _int(s, "synapse_updates", sp, default=wu * n_inputs) if phase == "train" else 0
+    return RunDir(path=run_dir, summary=s, phase=phase, dt=float(dt), n_frames=n_frames, frames_per_loop=per_loop,
+                  loops=loops, n_neurons=n_neurons, n_inputs=n_inputs, and_block=b, roi=tuple(roi),
+                  movements=movements, gait=gait, activity=arrs, spikes=spikes, weight_updates=wu,
+                  synapse_updates=su, input_spikes_file=isp_file)
+
+
+def input_spikes(run_dir: str | Path) -> np.ndarray:
+    """The run's SNN input spikes ``s`` (T, N) bool from ``input_spikes.npz`` (test runs only)."""
+    p = Path(run_dir) / "input_spikes.npz"
+    if not p.is_file():
+        raise UserError(f"{run_dir}: no input_spikes.npz (a test run directory from 'neuromap imitate' has one)")
+    return _load_npz(p, ("s",))["s"].astype(bool)
+
+
+def model_dir_of(run_dir: str | Path, summary: dict) -> Path | None:
+    """The trained model directory a test run (``summary['phase'] == 'test'``) came from, if it
+    holds training counters."""
+    m = summary.get("model")
+    if summary.get("phase", "test") != "test" or not isinstance(m, str):
+        return None
+    p = Path(m)
+    if not p.is_absolute() and not p.exists():
+        p = Path(run_dir) / m
+    return p if all((p / n).is_file() for n in COUNTER_FILES) else None
+
+
+def load_trained(model_dir: str | Path):
+    """(cfg, w) of a trained model directory (``model.toml`` + ``weights.npz``), validated."""
+    from neuromap.config import load_model
+
+    d = Path(model_dir)
+    if not d.is_dir():
+        raise UserError(f"{d}: model directory not found")
+    for name in ("model.toml", "weights.npz"):
+        if not (d / name).is_file():
+            raise UserError(f"{d}: model directory lacks {name} (train one with 'neuromap train')")
+    cfg = load_model(d / "model.toml")
+    if cfg.roi == "auto":
+        raise UserError(f"{d / 'model.toml'}: a trained model must have an explicit roi [x, y, w, h]")
+    try:
+        with np.load(d / "weights.npz", allow_pickle=False) as z:
+            if "w" not in z.files:
+                raise UserError(f"{d / 'weights.npz'}: lacks array 'w'")
+            w = np.array(z["w"], dtype=np.float64)
+    except UserError:
+        raise
+    except Exception as exc:  # zip/npy decoding errors of a corrupt file
+        raise UserError(f"{d / 'weights.npz'}: not a readable weights file ({type(exc).__name__})") from None
+    if w.shape != (cfg.n_neurons, cfg.n_inputs):
+        raise UserError(f"{d / 'weights.npz'}: weights have shape {w.shape}, expected "
+                        f"({cfg.n_neurons}, {cfg.n_inputs}) for this model")
+    if not np.all(np.isfinite(w)):
+        raise UserError(f"{d / 'weights.npz'}: weights hold NaN or infinite values")
+    return cfg, w

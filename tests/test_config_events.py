@@ -5,7 +5,7 @@ import pytest
 from neuromap.config import load_model, model_from_dict
 from neuromap.errors import UserError
 from neuromap.events import Recording, make_events, validate_events
-from neuromap.rundir import OutputDir, atomic_path
+from neuromap.atomic import OutputDir, atomic_path
 
 
 def test_shipped_model_loads_with_documented_choices():

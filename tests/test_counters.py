@@ -5,7 +5,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from neuromap.energy.counters import collect, input_spikes, training_dir_of
+from neuromap.energy.counters import collect, training_dir_of
+from neuromap.rundir import input_spikes
 from neuromap.errors import UserError
 from nm_testdata import write_run
 

@@ -239,7 +239,9 @@ def test_validate_all_backends_and_loihi_check(tmp_path):
     model = _model_dir(tmp_path, cfg, w)
     for b in ("lava", "lava-fixed"):
         require_backend(b)
-    res = crossval.validate_to_dir(rec, model, tmp_path / "cv")
+    from neuromap.workflows.validate import validate_to_dir
+
+    res = validate_to_dir(rec, model, tmp_path / "cv")
     assert set(res["backends"]) == {"numpy", "brian2", "lava", "lava-fixed"}
     for a, b in (("numpy", "brian2"), ("numpy", "lava"), ("brian2", "lava")):
         p = crossval.pair(res, a, b)

@@ -20,37 +20,8 @@ def add_parser(sub) -> None:
 def run(args) -> int:
     import sys
 
-    from neuromap.energy.counters import collect
-    from neuromap.energy.tables import energy_report_tables
-    from neuromap.report import energy_figures as ef
-    from neuromap.report.page import Report
+    from neuromap.workflows.report import energy_report_to_dir
 
-    for r in args.runs:
-        collect(r)  # a directory without counters is a UserError before anything is written
-    tables = energy_report_tables(*args.runs, include_static=args.static)
-    rep = Report(f"Energy of {args.runs[0]}", args.out)
-    try:
-        rep.text(f"Energy of the run in `{args.runs[0]}` under every shipped hardware profile (`energy/*.toml`, "
-                 f"each number with its source). "
-                 + ("Static power is **included**." if args.static else
-                    "Dynamic energy only: static power (leakage, clocks, idle chip) is **not** counted."))
-        if "claims" in tables:
-            rep.table("energy_claims", tables["claims"], "the paper's energy claims judged")
-        rep.table("energy_totals", tables["totals"], "totals per profile, per run / frame / movement / gait cycle")
-        rep.table("energy_breakdown", tables["breakdown"], "breakdown by component")
-        ef.plot_breakdown(args.runs[0], path=rep.figure_path("energy_breakdown"), include_static=args.static)
-        rep.figure("energy_breakdown", "energy per leg movement, stacked by component, per profile")
-        if "vs_noise" in tables:
-            rep.table("energy_vs_noise", tables["vs_noise"], "energy per leg movement vs background noise")
-            ef.plot_energy_vs_noise(list(args.runs), path=rep.figure_path("energy_vs_noise"),
-                                    include_static=args.static)
-            rep.figure("energy_vs_noise", "energy per leg movement vs background noise level")
-        rep.table("andpool_range", tables["andpool_range"], "the Andpool as 14 nm logic: low / typical / high")
-        ef.plot_andpool_range(args.runs[0], path=rep.figure_path("andpool_range"))
-        rep.figure("andpool_range", "Andpool gate-energy range")
-        out = rep.write("energy_report")
-    except BaseException:
-        rep.discard()
-        raise
+    out = energy_report_to_dir(args.runs, args.out, include_static=args.static)
     print(f"report: wrote {out}/energy_report.html and energy_report.md", file=sys.stderr)
     return 0

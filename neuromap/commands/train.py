@@ -23,65 +23,20 @@ def add_parser(sub) -> None:
 def run(args) -> int:
     import sys
 
-    from neuromap.errors import UserError
     from neuromap.config import load_model
-    from neuromap.rundir import OutputDir, save_npz, spikes_table
-    from neuromap.frames.roi import roi_from_arg
-    from neuromap.preprocess import preprocess_path, save_activity
-    from neuromap.snn import get_backend
-    from neuromap.task.training import train
-    from neuromap.events.truth import load_truth
+    from neuromap.errors import UserError
+    from neuromap.workflows.train import train_to_dir
 
     if args.max_loops is not None and args.max_loops < 1:
         raise UserError("--max-loops must be >= 1")
-    cfg = load_model(args.config)
-    backend = get_backend(args.backend)
-    truth = load_truth(args.recording)
-    pre = preprocess_path(args.recording, cfg, roi_from_arg(args.roi, args.recording, cfg.and_block))
-    cfg = cfg.replace(roi=pre.roi)
-    loops = args.max_loops or cfg.max_loops
-    from neuromap.lava_net.runner import command_deadline
-
-    with command_deadline(args.deadline), progress_bar(loops, "training", "loop", args.quiet) as bar:
+    loops = args.max_loops or load_model(args.config).max_loops
+    with progress_bar(loops, "training", "loop", args.quiet) as bar:
         def tick(sc):
             bar.update(1)
             bar.set_postfix(hit=f"{sc.hits}/{sc.movements}", false=sc.false_spikes)
 
-        res = train(pre, cfg, backend, movements=None if truth is None else truth.movements,
-                    max_loops=loops, progress=tick)
-    cfg = cfg.replace(prior_means=tuple(float(v) for v in res.priors.means),
-                      prior_widths=tuple(float(v) for v in res.priors.widths), prior_rotation=0.0)
-    training = {
-        "iterations_to_converge": res.iterations_to_converge,
-        "loops": res.loops,
-        "converged": res.iterations_to_converge is not None,
-        "backend": args.backend,
-        "recording": str(args.recording),
-        "movements_source": "ground truth" if truth is not None else "leg estimator",
-        "label_accuracy": res.label_accuracy,
-        "priors": {"mode": cfg.priors, "means_rad": list(cfg.prior_means), "widths_rad": list(cfg.prior_widths)},
-        "per_loop": res.per_loop,
-    }
-    T = pre.n_frames
-    summary = {
-        "backend": args.backend, "phase": "train", "dt": cfg.dt, "n_frames": T * res.loops,
-        "frames_per_loop": T, "loops": res.loops, "n_events": pre.n_events * res.loops,
-        "roi": list(pre.roi), "and_block": cfg.and_block, "n_neurons": cfg.n_neurons, "n_inputs": cfg.n_inputs,
-        "movements": int(len(truth.movements)) * res.loops if truth is not None else None,
-        "weight_updates": res.weight_updates, "synapse_updates": res.weight_updates * cfg.n_inputs,
-        "output_spikes": int(res.spikes.sum()),
-        "activity_note": "activity.npz covers one pass; training ran `loops` passes over it",
-    }
-    with OutputDir(args.out) as out:
-        save_npz(out.path("weights.npz"), w=res.w)
-        out.write_text("model.toml", cfg.to_toml())
-        out.write_json("training.json", training)
-        out.write_json("summary.json", summary)
-        save_activity(pre, out.path("activity.npz"))
-        spikes_table(res.spikes, cfg.dt).to_csv(out.path("spikes.csv"), index=False)
-        first, last = res.runs[0], res.runs[-1]
-        save_npz(out.path("training_traces.npz"), v_first=first.v, g_first=first.g, spikes_first=first.spikes,
-                 v_last=last.v, g_last=last.g, spikes_last=last.spikes, labels=res.labels, theta=res.theta)
+        res = train_to_dir(args.recording, args.out, roi=args.roi, backend=args.backend, config=args.config,
+                           max_loops=args.max_loops, progress=tick, deadline_s=args.deadline)
     status = (f"converged at loop {res.iterations_to_converge}" if res.iterations_to_converge
               else f"did not converge in {res.loops} loops")
     print(f"trained on {args.recording}: {status}; wrote {args.out}", file=sys.stderr)

@@ -26,7 +26,8 @@ def add_parser(sub) -> None:
 def run(args) -> int:
     import sys
 
-    from neuromap.crossval.compare import summary_lines, validate_to_dir
+    from neuromap.crossval.compare import summary_lines
+    from neuromap.workflows.validate import validate_to_dir
 
     def log(msg):
         print(f"validate: {msg}", file=sys.stderr, flush=True)

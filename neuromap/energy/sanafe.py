@@ -254,7 +254,8 @@ def sanafe_check(run_dir, profile="loihi1-sanafe", *, tol: float = 0.01, weights
     """
     import pandas as pd
 
-    from neuromap.energy.counters import collect, input_spikes
+    from neuromap.energy.counters import collect
+    from neuromap.rundir import input_spikes
     from neuromap.energy.account import account
     from neuromap.energy.profile import Profile, load_profile
 

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from neuromap.errors import UserError
-from neuromap.rundir import atomic_path
+from neuromap.atomic import atomic_path
 
 MOVEMENT_DTYPE = np.dtype([("leg", np.int8), ("start_us", np.int64), ("end_us", np.int64)])
 

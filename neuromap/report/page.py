@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from neuromap.rundir import OutputDir
+from neuromap.atomic import OutputDir
 
 
 def _slug(s: str) -> str:

@@ -7,7 +7,8 @@
 3. Run the default condition on every backend, cross-validate them, account for the energy.
 4. Write the report (Markdown + HTML + CSV tables + figures) into the output folder.
 
-Everything goes through the same functions as the ``neuromap`` subcommands; intermediate
+Every step calls the same workflow functions as the ``neuromap`` subcommands
+(:mod:`neuromap.workflows`: train, imitate, validate, energy); intermediate
 recordings and run directories go to ``--work`` (default ``build/demo``).
 """
 from __future__ import annotations
@@ -42,16 +43,6 @@ CONDITIONS = (
     Condition("pose B: right, rotated -60 deg", centre=(880, 420), rotation_deg=-60.0, seed=5),
     Condition("pose C: centre, rotated 135 deg", centre=(640, 400), rotation_deg=135.0, seed=6),
 )
-
-
-def _cli(*argv) -> None:
-    from neuromap.cli import main
-
-    rc = main([str(a) for a in argv])
-    if rc:
-        from neuromap.errors import UserError
-
-        raise UserError(f"demo step failed: neuromap {' '.join(map(str, argv))}")
 
 
 def _log(msg: str) -> None:
@@ -115,12 +106,20 @@ def run_condition(cond: Condition, work: Path, paths: dict, backends=("numpy",))
     """Train (``--roi auto``) on the condition's recordings, imitate every test gait on each backend."""
     base = work / "runs" / _slug(cond.name)
     model = base / "model"
-    _cli("train", paths["train"], "--out", model, "--roi", "auto", "--quiet")
+    from neuromap.workflows.imitate import imitate_to_dir
+    from neuromap.workflows.train import train_to_dir
+
+    res = train_to_dir(paths["train"], model, roi="auto")
+    _log(f"  trained on {paths['train']}: " + (f"converged at loop {res.iterations_to_converge}"
+                                               if res.iterations_to_converge else f"did not converge in {res.loops} loops"))
     out = {"paths": paths, "model": model, "runs": {}}
     for gait in TEST_GAITS:
         for be in backends:
             run_dir = base / f"{gait}_{be}"
-            _cli("imitate", paths[gait], "--model", model, "--out", run_dir, "--backend", be)
+            summary = imitate_to_dir(paths[gait], model, run_dir, backend=be)
+            g = summary.get("gait")
+            _log(f"  imitate {gait} [{be}]: {summary['output_spikes']} output spikes"
+                 + (f"; {g['hits']}/{g['movements']} movements hit, {g['false_spikes']} false spikes" if g else ""))
             out["runs"][(gait, be)] = run_dir
     return out
 
@@ -143,20 +142,22 @@ def run(out_dir="reports", work_dir="build/demo", *, quick: bool = False,
         _log(f"  done at {time.perf_counter() - t0:.0f} s")
     default = results[conditions[0].name]
     _log("cross-validating the backends on the default tripod, wave and ripple")
+    from neuromap.workflows.validate import validate_to_dir
+
     validate_dirs = {}
     for gait in TEST_GAITS:
         validate_dirs[gait] = work / "validate" / gait
-        _cli("validate", default["paths"][gait], "--model", default["model"], "--out", validate_dirs[gait],
-             *(["--no-loihi-check"] if gait != "tripod" else []))
+        validate_to_dir(default["paths"][gait], default["model"], validate_dirs[gait], loihi=gait == "tripod",
+                        log=lambda msg, gait=gait: _log(f"  validate {gait}: {msg}"))
     _log("energy accounting")
     energy_dirs = {}
     from neuromap.energy.profile import SHIPPED
+    from neuromap.workflows.energy import write_energy
 
     tripod_run = default["runs"][("tripod", "numpy")]
     for prof in SHIPPED:
         d = work / "energy" / prof
-        extra = ["--sanafe-check"] if prof == "loihi1-sanafe" else []
-        _cli("energy", tripod_run, "--profile", prof, "--out", d, *extra)
+        write_energy(tripod_run, prof, d, sanafe_check=prof == "loihi1-sanafe")
         energy_dirs[prof] = d
     _log("writing the report")
     from neuromap.report.demo import build_report

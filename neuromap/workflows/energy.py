@@ -16,7 +16,7 @@ def write_energy(run_dir, profile, out_dir, *, include_static: bool | None = Non
     import pandas as pd
 
     from neuromap.energy.counters import collect, training_dir_of
-    from neuromap.rundir import OutputDir
+    from neuromap.atomic import OutputDir
 
     prof = load_profile(profile) if not isinstance(profile, Profile) else profile
     prof = prof.with_mapping(hops_ew=hops_ew, hops_ns=hops_ns)

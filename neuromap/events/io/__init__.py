@@ -64,7 +64,7 @@ import numpy as np
 
 from neuromap.errors import UserError
 from neuromap.events import CELEX5_SENSOR, EVENT_DTYPE, Recording, _check_sensor, make_events
-from neuromap.rundir import atomic_path
+from neuromap.atomic import atomic_path
 
 #: First timestamps at or above this are taken as wall-clock time and shifted to start at 0.
 EPOCH_SHIFT_US = 2 ** 40

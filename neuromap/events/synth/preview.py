@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from neuromap.frames.binning import bin_events, n_frames
-from neuromap.rundir import atomic_path
+from neuromap.atomic import atomic_path
 from neuromap.pooling import andpool
 from neuromap.events.synth.hexapod import LEG_NAMES
 from neuromap.events.synth.stats import frame_labels, robot_roi

@@ -1,0 +1,53 @@
+"""Training phase: learn the leg associations from a recording and write a model directory.
+
+``neuromap train`` and the demo call :func:`train_to_dir`; the model directory's schema is
+:mod:`neuromap.rundir`'s.
+"""
+from __future__ import annotations
+
+from typing import Callable
+
+
+def train_to_dir(recording, out_dir, *, roi=None, backend: str = "numpy", config="hexapod_gait",
+                 max_loops: int | None = None, progress: Callable | None = None, deadline_s: float | None = None):
+    """Train on ``recording`` with the ``backend`` SNN and write the model directory ``out_dir``.
+
+    ``progress(score)`` is called after every pass (a :class:`~neuromap.task.metrics.GaitScore`);
+    the number of passes is at most ``max_loops`` (default: the model's ``max_loops``). Returns the
+    :class:`~neuromap.task.training.TrainingResult`. ``deadline_s`` bounds its Lava runs
+    (:func:`neuromap.lava_net.runner.command_deadline`; nothing is written when it passes).
+    """
+    from neuromap.lava_net.runner import command_deadline
+
+    with command_deadline(deadline_s):
+        return _train(recording, out_dir, roi=roi, backend=backend, config=config, max_loops=max_loops,
+                      progress=progress)
+
+
+def _train(recording, out_dir, *, roi, backend, config, max_loops, progress):
+    from neuromap.atomic import OutputDir
+    from neuromap.config import load_model
+    from neuromap.errors import UserError
+    from neuromap.events.truth import load_truth
+    from neuromap.frames.roi import roi_from_arg
+    from neuromap.preprocess import preprocess_path
+    from neuromap.rundir import train_summary, training_record, write_model_dir
+    from neuromap.snn import get_backend
+    from neuromap.task.training import train
+
+    if max_loops is not None and max_loops < 1:
+        raise UserError("--max-loops must be >= 1")
+    cfg = load_model(config)
+    be = get_backend(backend)
+    truth = load_truth(recording)
+    pre = preprocess_path(recording, cfg, roi_from_arg(roi, recording, cfg.and_block))
+    cfg = cfg.replace(roi=pre.roi)
+    res = train(pre, cfg, be, movements=None if truth is None else truth.movements,
+                max_loops=max_loops or cfg.max_loops, progress=progress)
+    cfg = cfg.replace(prior_means=tuple(float(v) for v in res.priors.means),
+                      prior_widths=tuple(float(v) for v in res.priors.widths), prior_rotation=0.0)
+    training = training_record(res, cfg, backend=backend, recording=recording, truth=truth)
+    summary = train_summary(res, cfg, pre, backend=backend, truth=truth)
+    with OutputDir(out_dir) as out:
+        write_model_dir(out, res, cfg, pre, training=training, summary=summary)
+    return res

@@ -1,0 +1,102 @@
+"""Cross-validation of the backends on one recording (``neuromap validate`` and the demo).
+
+:func:`validate_to_dir` runs every named backend on the same input frames, compares them
+pairwise (:mod:`neuromap.crossval.compare`), checks the lava-fixed run against brian2-loihi and
+writes ``crossval.json`` with its report.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from neuromap.crossval.compare import compare, loihi_check, write
+from neuromap.snn.reference import SnnRun
+
+def validate_to_dir(recording, model_dir, out_dir, *, backends=None, roi=None, brian2_target: str | None = None,
+                    loihi: bool = True, log: Callable[[str], None] | None = None,
+                    deadline_s: float | None = None) -> dict:
+    """``neuromap validate``: run ``backends`` (default all four) on the input frames of
+    ``recording`` with the trained model in ``model_dir``, compare them pairwise (plus the Loihi
+    check of the lava-fixed run when ``loihi``), write ``crossval.json`` and the report into
+    ``out_dir``. ``deadline_s`` bounds the Lava runs (:func:`neuromap.lava_net.runner.command_deadline`).
+    A backend that is missing or fails makes the whole command fail
+    (:class:`~neuromap.errors.ToolError`, exit code 3, one line per failed backend, after the other
+    backends ran) and nothing is written to ``out_dir``."""
+    from neuromap.lava_net.runner import command_deadline
+
+    with command_deadline(deadline_s):
+        return _validate(recording, model_dir, out_dir, backends=backends, roi=roi, brian2_target=brian2_target,
+                         loihi=loihi, log=log)
+
+
+def _validate(recording, model_dir, out_dir, *, backends, roi, brian2_target, loihi, log) -> dict:
+    import time
+
+    from neuromap.frames.roi import roi_from_arg
+    from neuromap.errors import ToolError, UserError
+    from neuromap.lava_net.runner import DeadlinePassed
+    from neuromap.preprocess import input_frames
+    from neuromap.rundir import load_trained
+    from neuromap.snn import BACKENDS, get_backend
+    from neuromap.events.truth import load_truth
+
+    log = log or (lambda msg: None)
+    backends = list(backends or BACKENDS)
+    unknown = [b for b in backends if b not in BACKENDS]
+    if unknown:
+        raise UserError(f"--backends: unknown backend(s) {', '.join(unknown)} (choose from {', '.join(BACKENDS)})")
+    if len(set(backends)) < 2:
+        raise UserError("--backends: name at least two different backends to compare")
+    cfg, w = load_trained(model_dir)
+    truth = load_truth(recording)
+    frames, pre = input_frames(recording, cfg, roi_from_arg(roi, recording, cfg.and_block))
+    if frames.shape[1] != w.shape[1]:
+        raise UserError(f"region of interest {pre.roi} gives {frames.shape[1]} inputs; the model has {w.shape[1]}")
+    runs, notes, timing = {}, {}, {}
+    failures = []
+    fixed_raw = None
+    for name in dict.fromkeys(backends):
+        try:
+            be = get_backend(name)
+        except UserError as exc:  # not installed / not built: a failure, never a silent skip
+            failures.append(f"validate: backend {name} is not available: {exc}")
+            log(failures[-1])
+            continue
+        kw = {"target": brian2_target} if name == "brian2" and brian2_target else {}
+        t0 = time.perf_counter()
+        try:
+            r = be.run(frames, w, cfg, **kw)
+        except DeadlinePassed:
+            raise
+        except Exception as exc:  # noqa: BLE001 - run the others, then fail listing every failure
+            failures.append(f"validate: backend {name} failed: {type(exc).__name__}: {' '.join(str(exc).split())}")
+            log(failures[-1])
+            continue
+        timing[name] = time.perf_counter() - t0
+        runs[name] = SnnRun(np.asarray(r.spikes, bool), np.asarray(r.v, np.float64), np.asarray(r.g, np.float64))
+        if name == "lava-fixed":
+            fixed_raw = r
+        log(f"{name}: {int(r.spikes.sum())} output spikes in {timing[name]:.2f} s")
+    if failures:
+        raise ToolError(f"{len(failures)} backend(s) failed", lines=failures)
+    movements = truth.movements if truth is not None else None
+    result = compare(runs, cfg.dt, movements=movements, v_thresh=cfg.v_thresh,
+                     refractory_steps=cfg.refractory_steps, notes=notes)
+    result.update(recording=str(recording), model=str(model_dir), roi=list(pre.roi), n_inputs=int(frames.shape[1]),
+                  input_spikes=int(frames.sum()), run_s=timing,
+                  brian2_target=(brian2_target or "numpy") if "brian2" in runs else None)
+    if loihi and fixed_raw is not None:
+        try:
+            result["loihi_check"] = loihi_check(frames, w, fixed_raw)
+        except Exception as exc:  # noqa: BLE001 - brian2-loihi missing or failing is a failure too
+            raise ToolError(f"validate: the Loihi check (lava-fixed on brian2-loihi) failed: "
+                            f"{type(exc).__name__}: {exc} (--no-loihi-check leaves it out)") from None
+        log("Loihi check (lava-fixed vs brian2-loihi): " + (
+            ("identical" if result["loihi_check"]["identical"] else "DIFFERENT") if result["loihi_check"].get("done")
+            else result["loihi_check"]["why"]))
+    elif loihi:
+        result["loihi_check"] = {"done": False, "why": "no lava-fixed run to check"}
+    write(out_dir, result, runs, movements=movements, title=f"Cross-validation: {Path(str(recording)).name}")
+    return result
