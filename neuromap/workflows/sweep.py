@@ -425,7 +425,7 @@ def run_sweep(spec_path, out_dir, *, workers: int | None = None, scheduler: str 
     for c in cells:  # a failure record is kept only while the cell has not finished
         p = fdir / f"{c.id}.json"
         if c.id in failed:
-            from neuromap.rundir import atomic_path
+            from neuromap.atomic import atomic_path
 
             with atomic_path(p) as tmp:
                 tmp.write_text(json.dumps(failed[c.id], indent=2) + "\n")
@@ -454,7 +454,7 @@ def gather_table(out: Path, cells):
     written to ``results.csv`` and ``results.parquet``."""
     import pandas as pd
 
-    from neuromap.rundir import atomic_path
+    from neuromap.atomic import atomic_path
 
     rows = []
     for c in cells:
