@@ -1,103 +1,161 @@
-"""SANA-FE cross-check: the mapped network run on SANA-FE's Loihi model vs the loihi1-sanafe profile."""
+"""SANA-FE cross-check: SANA-FE's own LIF simulation of the mapped network (fixed-point CUBA
+parameters) against the lava-fixed arithmetic (spikes) and the loihi1-sanafe accounting (energy)."""
 import json
+import re
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 import pytest
-
-from nm_deps import require  # noqa: E402
+from nm_deps import require
 
 require("sanafe", "SANA-FE (sanafe)")
 
+from neuromap.cli import main  # noqa: E402
+from neuromap.energy.activity import active_updates, fixed_point_run  # noqa: E402
+from neuromap.energy.counters import collect  # noqa: E402
 from neuromap.energy.profile import load_profile  # noqa: E402
+from neuromap.energy.sanafe import sanafe_check, sanafe_params  # noqa: E402
 from neuromap.errors import UserError  # noqa: E402
-from neuromap.energy.sanafe import sanafe_check  # noqa: E402
+from nm_testdata import write_run  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
-def write_run(d, s, i0_lit, spikes, *, dt=0.04, and_block=10, movements=None, extra=None):
-    """A test-phase run directory as 'neuromap imitate' writes it."""
+def write_model(d, w, side=60):
+    """A trained-model directory (model.toml with an explicit roi + weights.npz)."""
     d = Path(d)
     d.mkdir(parents=True, exist_ok=True)
-    T, N = s.shape
-    side = int(round(N ** 0.5))
-    summ = {"backend": "numpy", "phase": "test", "dt": dt, "n_frames": T, "n_events": int(np.sum(i0_lit)),
-            "roi": [0, 0, side * and_block, side * and_block], "and_block": and_block, "n_neurons": spikes.shape[1],
-            "n_inputs": N, "movements": movements}
-    summ.update(extra or {})
-    (d / "summary.json").write_text(json.dumps(summ))
-    np.savez(d / "activity.npz", events_per_frame=np.asarray(i0_lit), i0_lit_per_frame=np.asarray(i0_lit),
-             i10_lit_per_frame=s.sum(axis=1))
-    np.savez(d / "input_spikes.npz", s=s)
-    st, nu = np.nonzero(spikes)
-    pd.DataFrame({"step": st, "time_s": st * dt, "neuron": nu + 1}).to_csv(d / "spikes.csv", index=False)
+    text = (ROOT / "models" / "hexapod_gait.toml").read_text()
+    text = re.sub(r'(?m)^roi = "auto".*$', f"roi = [0, 0, {side}, {side}]", text)
+    (d / "model.toml").write_text(text)
+    np.savez(d / "weights.npz", w=w)
     return d
+
+
+def make_run(tmp, T=160, N=36, seed=3, bursts=None):
+    """A test run whose inputs drive some neurons over threshold (and others only part-way)."""
+    rng = np.random.default_rng(seed)
+    w = np.zeros((6, N))
+    for j in range(6):
+        w[j, 6 * j:6 * j + 6] = rng.uniform(2.0, 5.0, 6)
+    model = write_model(tmp / "model", w)
+    s = np.zeros((T, N), dtype=bool)
+    for start, j, n_pix, frames in (bursts or [(3, 0, 4, 3), (20, 2, 1, 1), (40, 4, 6, 5), (90, 1, 3, 4), (130, 5, 2, 2)]):
+        s[start:start + frames, 6 * j:6 * j + n_pix] = True
+    from neuromap.preprocess import load_trained
+
+    cfg, wt = load_trained(model)
+    fx = fixed_point_run(s, cfg, wt)
+    d = write_run(tmp / "run", s, 100 * s.sum(axis=1) + 5, fx.spikes, movements=5,
+                  extra={"model": str(model), "backend": "lava-fixed"})
+    return d, fx
 
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
-    """24 frames, 6x6 I10: a few input spikes in bursts, spikes with and without input in their frame."""
-    rng = np.random.default_rng(3)
-    T, N = 24, 36
-    s = np.zeros((T, N), dtype=bool)
-    for k in (2, 3, 9, 15, 16, 23):
-        s[k, rng.choice(N, size=rng.integers(1, 4), replace=False)] = True
-    sp = np.zeros((T, 6), dtype=bool)
-    sp[4, 0] = sp[10, 3] = sp[16, 1] = sp[16, 2] = sp[23, 5] = True   # 16 and 23: a frame with input
-    return write_run(tmp_path_factory.mktemp("sanafe") / "run", s, 100 * s.sum(axis=1) + 7, sp, movements=4)
+    return make_run(tmp_path_factory.mktemp("sanafe"))
 
 
 @pytest.fixture(scope="module")
 def check(run):
-    return sanafe_check(run)
+    return sanafe_check(run[0])
 
 
-def test_agrees_with_profile(run, check):
-    r = check
-    assert r.passed and r.spikes_match and r.hops_sanafe == r.hops_profile == 0
-    assert abs(r.rel_diff_total) < 1e-9 and (r.table.rel_diff.abs() < 1e-9).all()
-    comp = r.table.set_index("component").sanafe_j
-    n_in = int(np.load(run / "input_spikes.npz")["s"].sum())
-    assert comp["synapse"] == pytest.approx(n_in * 6 * 35.5e-12, rel=1e-9)   # SANA-FE's own count
-    assert comp["network"] == pytest.approx(n_in * 111e-12, rel=1e-9)
-    assert r.total_sanafe_j > 0 and "agree" in r.markdown()
+def test_sanafe_own_dynamics_fire_like_lava_fixed(run, check):
+    d, fx = run
+    sp = check.spikes
+    assert fx.spikes.sum() >= 3 and sp["lava_fixed"] == fx.spikes.sum()
+    assert sp["identical_to_lava_fixed"] and sp["sanafe"] == sp["lava_fixed"] and sp["differing_steps"] == 0
+    assert check.mapping_passed and np.array_equal(check.sim.spikes, fx.spikes)
+    # SANA-FE's potentials follow the integer state to within the truncation it does not do
+    assert np.max(np.abs(check.sim.v - fx.v)) <= 0.02 * np.max(np.abs(fx.v)) + 200
+
+
+def test_pricing_and_run_agree_within_one_percent(run, check):
+    d, fx = run
+    assert check.pricing_passed and abs(check.rel_diff_total) < 1e-9
+    assert (check.table.rel_diff.abs() < 1e-9).all()
+    comp = check.table.set_index("component").sanafe_j
+    s = np.load(d / "input_spikes.npz")["s"]
+    assert comp["synapse"] == pytest.approx(s.sum() * 6 * 35.5e-12, rel=1e-9)     # SANA-FE's own count
+    assert comp["network"] == pytest.approx(s.sum() * 111e-12, rel=1e-9)
+    # the run's accounting (neuron updates from the integer state) beside SANA-FE's float state
+    assert abs(check.run_rel_diff) < 0.01 and check.run_passed and check.passed
+    assert "agree" in check.markdown() and check.to_dict()["spikes"]["sanafe"] == fx.spikes.sum()
+
+
+def test_active_updates_follow_the_state(run):
+    d, fx = run
+    c = collect(d)
+    assert "fixed-point" in c.meta["active_updates"]
+    s = np.load(d / "input_spikes.npz")["s"]
+    act = active_updates(s, fx.v)
+    assert np.array_equal(c.per_frame["neuron_updates_active"], act)
+    # the slow membrane keeps neurons active long after their input: more than input-or-spike steps
+    naive = np.where(s.any(axis=1), 6, fx.spikes.sum(axis=1))
+    assert act.sum() > naive.sum() and np.all(act >= np.minimum(naive, 6) * 0)
 
 
 def test_detects_a_wrong_price(run, check, tmp_path):
     text = Path(load_profile("loihi1-sanafe").path).read_text().replace("typical = 35.5e-12", "typical = 37.0e-12")
     p = tmp_path / "off.toml"
     p.write_text(text)
-    r = sanafe_check(run, str(p), sanafe_result=check.sanafe)
-    assert not r.passed
+    r = sanafe_check(run[0], str(p), sim=check.sim)
+    assert not r.pricing_passed and not r.passed
     assert r.table.set_index("component").rel_diff["synapse"] == pytest.approx(37.0 / 35.5 - 1, rel=1e-6)
 
 
-def test_sanafe_rules_by_hand_with_hops(tmp_path):
-    # 3 frames, 4 inputs: one input spike at frame 0, one output spike with no input at frame 2, the
-    # SNN core 2 tiles east and 1 north of the input cores. From SANA-FE's own loihi.yaml figures:
-    # soma: 6 x 3 accesses x 51.2 pJ + 7 active updates (6 at frame 0, 1 at frame 2) x 21.6 pJ + one
-    # spike out x 69.3 pJ; network: one message x (111 + 2 x 3.0 + 1 x 4.2) pJ; synapse: 6 x 35.5 pJ.
-    s = np.zeros((3, 4), dtype=bool)
-    s[0, 1] = True
-    out = np.zeros((3, 6), dtype=bool)
-    out[2, 4] = True
-    d = write_run(tmp_path / "tiny", s, [100, 0, 0], out, movements=1)
+def test_detects_a_wrong_mapping(tmp_path, run, check):
+    """Lava-fixed spikes from other weights than SANA-FE's: the mapping check fails."""
+    from neuromap.energy.sanafe import simulate
+
+    d, fx = run
+    s = np.load(d / "input_spikes.npz")["s"]
+    sim = simulate(s, fx.mantissas // 2, fx.mapping)
+    assert sim.spikes.sum() < fx.spikes.sum()
+    p = sanafe_params(fx.mapping)
+    assert p["threshold"] == 64 * fx.mapping.vth and 0 < p["leak_decay"] < 1 and 0 < p["input_decay"] < 1
+
+
+def test_hops_priced(tmp_path):
+    d, fx = make_run(tmp_path, T=40, bursts=[(3, 0, 4, 3)])
     r = sanafe_check(d, load_profile("loihi1-sanafe").with_mapping(hops_ew=2, hops_ns=1))
-    assert r.passed and r.spikes_match and r.hops_sanafe == r.hops_profile == 3 and r.mapping["snn_tile"] == 9
-    e = r.sanafe.energy
-    assert e["soma"] == pytest.approx(18 * 51.2e-12 + 7 * 21.6e-12 + 69.3e-12, rel=1e-9)
-    assert e["network"] == pytest.approx(111e-12 + 2 * 3.0e-12 + 4.2e-12, rel=1e-9)
-    assert e["synapse"] == pytest.approx(6 * 35.5e-12, rel=1e-9)
-    assert r.sanafe.preroll_soma_j == pytest.approx(6 * 51.2e-12, rel=1e-9)
+    n_in = int(np.load(d / "input_spikes.npz")["s"].sum())
+    assert r.pricing_passed and r.hops_sanafe == r.hops_profile == 3 * n_in and r.mapping["snn_tile"] == 9
+    assert r.sim.energy["network"] == pytest.approx(n_in * (111e-12 + 2 * 3.0e-12 + 4.2e-12), rel=1e-9)
+    assert r.sim.preroll_soma_j == pytest.approx(6 * 51.2e-12, rel=1e-9)
 
 
-def test_needs_a_test_run(tmp_path, run):
+def test_needs_a_test_run_with_its_model(tmp_path, run):
     d = tmp_path / "train"
     d.mkdir()
     for f in ("activity.npz", "spikes.csv"):
-        (d / f).write_bytes((run / f).read_bytes())
-    summ = json.loads((run / "summary.json").read_text())
+        (d / f).write_bytes((run[0] / f).read_bytes())
+    summ = json.loads((run[0] / "summary.json").read_text())
     summ.update(phase="train", loops=1, frames_per_loop=summ["n_frames"])
     (d / "summary.json").write_text(json.dumps(summ))
     with pytest.raises(UserError, match="test run"):
         sanafe_check(d)
+    s = np.zeros((4, 36), bool)
+    s[1, 0] = True
+    nomodel = write_run(tmp_path / "nomodel", s, [0, 100, 0, 0], np.zeros((4, 6), bool), movements=1)
+    with pytest.raises(UserError, match="names no model"):
+        sanafe_check(nomodel)
+
+
+def test_cli_shows_sanafe_beside_the_accounting(run, tmp_path, capsys):
+    out = tmp_path / "e"
+    assert main(["energy", str(run[0]), "--profile", "loihi1-sanafe", "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "SANA-FE" in err and "agrees" in err
+    doc = json.loads((out / "energy.json").read_text())
+    assert doc["sanafe_check"]["passed"] and "SANA-FE" in (out / "energy.md").read_text()
+
+
+def test_long_idle_tail_difference_is_explained(tmp_path):
+    """After ~30 s without input Loihi's truncated v is 0, SANA-FE's double is not: more updates, explained."""
+    d, fx = make_run(tmp_path, T=900, bursts=[(3, 0, 3, 2), (10, 3, 2, 2)])
+    r = sanafe_check(d)
+    assert r.spikes["identical_to_lava_fixed"]
+    assert r.run_explained["extra_updates"] > 0 and r.run_rel_diff < -0.01 and not r.run_passed
+    assert abs(r.run_explained["residual_rel"]) < 1e-9 and r.passed

@@ -17,8 +17,9 @@ def add_parser(sub) -> None:
     p.add_argument("--static", action="store_true", help="also count the profile's static power (off by default)")
     p.add_argument("--hops-ew", type=int, default=None, help="east-west tile hops of each input spike (default: the profile's)")
     p.add_argument("--hops-ns", type=int, default=None, help="north-south tile hops of each input spike (default: the profile's)")
-    p.add_argument("--sanafe-check", action="store_true",
-                   help="also run the mapped network on SANA-FE's Loihi model and compare (test runs)")
+    p.add_argument("--sanafe-check", action="store_true", default=None,
+                   help="also simulate the mapped network on SANA-FE's Loihi model and compare (test runs; "
+                        "on by default for --profile loihi1-sanafe)")
     p.set_defaults(func=run)
 
 
@@ -36,6 +37,9 @@ def run(args) -> int:
            f"({fmt_j(per['total_j'])} per {scope}){' incl. static' if doc['includes_static'] else ''}")
     if "sanafe_check" in doc:
         sc = doc["sanafe_check"]
-        msg += f"; SANA-FE {'agrees' if sc['passed'] else 'DISAGREES'} ({sc['rel_diff_total']:.2e})"
+        msg += (f"; SANA-FE's own simulation {fmt_j(sc['total_sanafe_j'])} vs the accounting "
+                f"{fmt_j(sc['run_accounting_j'])}: {'agrees' if sc['passed'] else 'DISAGREES'} "
+                f"({sc['run_rel_diff']:+.2%}; pricing {sc['rel_diff_total']:.1e}; spikes "
+                f"{sc['spikes']['sanafe']} vs lava-fixed {sc['spikes']['lava_fixed']})")
     print(f"{msg}; wrote {args.out}", file=sys.stderr)
     return 0

@@ -21,9 +21,11 @@ Activity model (per 40 ms frame k; N inputs, n neurons, B Andpool blocks of b x 
 * ``input_spikes``        = :math:`L_{10}[k]`, lit I10 pixels = the SNN's input spikes
 * ``synaptic_ops``        = :math:`n\,L_{10}[k]` (dense fan-out: every input reaches all n neurons,
   zero weights included, as a dense synapse memory processes them)
-* ``neuron_updates_active`` = :math:`\sum_j [L_{10}[k] > 0 \lor \mathrm{spike}_j[k]]`: a neuron does
-  work in a step when it integrates at least one synaptic event or fires; every other neuron-step is
-  ``neuron_updates_inactive`` (the compartment is still serviced: decay only). Their sum is n.
+* ``neuron_updates_active`` = :math:`\sum_j [L_{10}[k] > 0 \lor v_j[k-1] \ne 0]` with v the Loihi
+  fixed-point state of the run's model (:mod:`neuromap.energy.activity`; SANA-FE's rule, measured);
+  when the run's model is not found, :math:`\sum_j [L_{10}[k] > 0 \lor \mathrm{spike}_j[k]]` (an
+  undercount: ``meta['active_updates']`` says which). Every other neuron-step is
+  ``neuron_updates_inactive`` (the compartment is still serviced: access only). Their sum is n.
 * ``output_spikes``       = spikes of the n neurons at step k
 
 Run-level (not per frame): ``synapse_updates`` (training: each learning step rewrites the labelled
@@ -118,6 +120,25 @@ def collect(run_dir: str | Path) -> Counters:
     n_out = spikes.sum(axis=1).astype(np.int64)
     has_input = i10 > 0
     active = np.where(has_input, n_neurons, n_out).astype(np.int64)
+    meta["active_updates"] = "input or spike in the step (no Loihi state: the run's model was not used)"
+    if r.phase == "test" and r.input_spikes_file is not None:
+        from neuromap.energy.activity import active_updates, fixed_point_run, model_of
+        from neuromap.errors import UserError
+        from neuromap.rundir import input_spikes
+
+        inp = input_spikes(r.path).reshape(n_frames, -1)
+        try:
+            cfg, w, mdir = model_of(r.path)
+            if w.shape != (n_neurons, r.n_inputs):
+                raise UserError(f"model {mdir} has weights {w.shape}, the run ({n_neurons}, {r.n_inputs})")
+            fx = fixed_point_run(inp, cfg, w, mdir)
+        except UserError as exc:
+            meta["active_updates"] += f"; {exc}"
+        else:
+            active = active_updates(inp, fx.v)
+            meta["active_updates"] = (f"Loihi fixed-point state of model {mdir}: input in the step or v != 0 "
+                                      "entering it (neuromap.energy.activity)")
+            meta["fixed_point"] = fx
     ones = np.ones(n_frames, dtype=np.int64)
     pf = {
         "frames": ones,

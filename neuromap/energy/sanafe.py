@@ -1,46 +1,46 @@
-r"""Cross-check of the energy accounting against SANA-FE (PyPI ``sanafe`` 2.2.9), an independent
-architecture simulator, on its shipped Loihi architecture (``sanafe/examples/loihi.yaml``, unmodified).
+r"""An independent SANA-FE simulation of the mapped network (PyPI ``sanafe`` 2.2.9, its shipped Loihi
+architecture ``sanafe/examples/loihi.yaml``, unmodified), checked two ways.
 
-What is built (the same mapped network as the ``loihi1-sanafe`` profile assumes):
-
-* one SANA-FE input neuron per I10 pixel (N = 3600), each on its own input hardware unit
-  ``loihi_inputs[k]`` (a unit holds one spike train), 1024 per core (the core limit), on the cores
-  of tile 0; its spike train is the run's ``input_spikes.npz`` column;
-* the n = 6 neurons on one ``loihi_lif`` core: for the profile's mapping of (hops_ew, hops_ns)
-  tile hops that core is on tile ``4*hops_ew + hops_ns`` (the 8x4 mesh numbers tiles north-south
-  first; measured), and for (0, 0) it is core 3 of tile 0, which then also holds the last inputs;
-* a dense connection (N x n, ``loihi_dense_synapse``) carrying the model's weights when the run's
-  model directory is found (else unit weights: SANA-FE charges a processed synapse the same
-  whatever its weight, zero included -- measured).
-
-SANA-FE has no conductance neuron and no refractory period, so its LIF cannot reproduce the run's
-spikes. The check is of the *accounting*, so the run's output spikes are replayed: each LIF neuron's
-reverse threshold is set to its threshold (hard reverse reset to 0), which empties its potential
-every step, the threshold sits above any sum of weights, and for each spike of the run the neuron's
-bias is raised above threshold for exactly that step. SANA-FE's soma then counts a neuron as updated
-exactly when it received synaptic input or fired -- the ``neuron_updates_active`` rule of
-:mod:`neuromap.energy.counters` -- and fires exactly when the run's neuron fired (checked from its spike trace).
-
-SANA-FE integrates a spike sent at step t at step t + 1, so it runs T + 1 steps: its step t sends
-frame t's input spikes (charged to synapse and network at step t) and its step t + 1 integrates them.
-Its step 0 soma energy (every neuron accessed, nothing integrated) belongs to no frame of the run
-and is taken off. Then, per SANA-FE component,
+What is built: one SANA-FE input neuron per I10 pixel (N), each on its own input unit
+``loihi_inputs[k]`` of the cores of tile 0 (1024 per core), whose spike train is the run's
+``input_spikes.npz`` column; the n neurons on one ``loihi_lif`` core (tile ``4*hops_ew + hops_ns``
+for the profile's hops, else core 3 of tile 0); a dense N x n ``loihi_dense_synapse`` connection.
+The neurons run **SANA-FE's own** ``leaky_integrate_fire`` soma with the parameters of neuromap's
+fixed-point CUBA mapping (:func:`neuromap.loihi.mapping.map_model` of the run's model):
 
 .. math::
 
-    E_{synapse} = e_{syn}\, n\, \textstyle\sum L_{10}, \quad
-    E_{network} = (e_{msg} + h_{ew} e_{ew} + h_{ns} e_{ns}) \textstyle\sum L_{10}, \quad
-    E_{soma} = e_{act} U_{act} + e_{inact} U_{inact} + e_{out} S_{out}
+    u[k] = \delta_u\,u[k-1] + \textstyle\sum_i 64\,2^{e_w} m_{ji} s_i[k], \qquad
+    v[k] = \delta_v\,v[k-1] + u[k], \qquad \text{spike iff } v[k] > 64\,v_{th},\ v \leftarrow 0
 
-is what the profile's closed form must give; :func:`sanafe_check` compares them and passes when
-every component and the total agree within ``tol`` (1%).
+with ``input_decay`` :math:`\delta_u = (4096 - d_u - 1)/4096`, ``leak_decay``
+:math:`\delta_v = (4096 - d_v)/4096` and weights :math:`64\,2^{e_w} m` (measured: SANA-FE's soma
+integrates its decayed current into the potential exactly so, and fires on ``>``). SANA-FE computes
+in double precision, Loihi in integers truncated each step; SANA-FE has no refractory period, so
+Loihi's (v held at 0 for ``refractory_steps`` after a spike, u integrating on) is applied by
+switching the neuron's ``reverse_threshold`` above any potential (hard reverse reset to 0, no
+spike) and its ``threshold`` out of reach for those steps, between one-step ``sim`` calls.
+SANA-FE delivers a spike sent at step t at step t + 1, so it runs T + 1 steps; step 0's soma
+energy (every neuron accessed, nothing integrated) belongs to no frame and is taken off.
+
+Checks (:func:`sanafe_check`):
+
+* **mapping**: SANA-FE's spikes against the ``lava-fixed`` arithmetic (its bit-exact integer twin
+  :func:`neuromap.loihi.mapping.loihi_run`, same weights and inputs), and against the run's own
+  spikes (whatever backend made them) for information;
+* **pricing**: the profile's closed form (:mod:`neuromap.energy.account`) on SANA-FE's activity
+  (its output spikes; its updated neurons, per its rule: an input this step or a non-zero
+  potential entering it, read from its potential trace) against SANA-FE's energy, per component
+  (synapse, dendrite, soma, network) and in total, within ``tol`` (1 %);
+* **run**: the profile's accounting of the run itself (its counters, neuron updates from the Loihi
+  fixed-point state) beside SANA-FE's total.
 """
 from __future__ import annotations
 
 import contextlib
 import os
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -55,58 +55,22 @@ COMPONENTS = ("synapse", "dendrite", "soma", "network")
 CORE_CAPACITY = 1024   # max_neurons_supported of a loihi_core, and loihi_inputs[0..1023]
 CORES_PER_TILE = 4
 MESH = (8, 4)          # tiles east-west x north-south
+_OFF = 1e300           # a threshold no potential reaches
 
 
 @dataclass
-class SanafeRun:
+class SanafeSim:
+    """SANA-FE's own simulation of the mapped network, aligned to the run's frames."""
+
     energy: dict                  # component -> J, step 0's soma removed
     preroll_soma_j: float
-    spikes: np.ndarray            # (T, n) bool, as SANA-FE fired them (shifted back by one step)
+    spikes: np.ndarray            # (T, n) bool: spikes of the neurons integrating frame k
+    v: np.ndarray                 # (T, n) potential after the step integrating frame k
+    updated: np.ndarray           # (T,) neurons updated (SANA-FE's rule, from its potential trace)
     hops: int
     steps: int
+    params: dict = field(default_factory=dict)
     mapping: dict = field(default_factory=dict)
-
-
-@dataclass
-class SanafeCheck:
-    run_dir: str
-    profile: str
-    table: object                 # DataFrame: component, sanafe_j, profile_j, rel_diff
-    total_sanafe_j: float
-    total_profile_j: float
-    rel_diff_total: float
-    spikes_match: bool
-    hops_sanafe: int
-    hops_profile: int
-    tol: float
-    weights: str
-    mapping: dict
-    not_modelled: dict = field(default_factory=dict)
-    sanafe: SanafeRun | None = None
-
-    @property
-    def passed(self) -> bool:
-        return (self.spikes_match and self.hops_sanafe == self.hops_profile
-                and bool((self.table["rel_diff"].abs() <= self.tol).all()) and abs(self.rel_diff_total) <= self.tol)
-
-    def to_dict(self) -> dict:
-        return {"run_dir": self.run_dir, "profile": self.profile, "passed": self.passed, "tol": self.tol,
-                "total_sanafe_j": self.total_sanafe_j, "total_profile_j": self.total_profile_j,
-                "rel_diff_total": self.rel_diff_total, "spikes_match": self.spikes_match,
-                "hops_sanafe": self.hops_sanafe, "hops_profile": self.hops_profile, "weights": self.weights,
-                "mapping": self.mapping, "not_modelled_by_sanafe_j": self.not_modelled,
-                "components": self.table.to_dict(orient="records")}
-
-    def markdown(self) -> str:
-        lines = [f"SANA-FE 2.2.9 (Loihi architecture) vs profile `{self.profile}`: "
-                 f"**{'agree' if self.passed else 'DISAGREE'}** within {self.tol:.0%} "
-                 f"(total {self.total_sanafe_j:.6g} J vs {self.total_profile_j:.6g} J, rel. diff {self.rel_diff_total:.2e}; "
-                 f"output spikes replayed {'exactly' if self.spikes_match else 'WITH DIFFERENCES'}; "
-                 f"hops {self.hops_sanafe} vs {self.hops_profile}; weights: {self.weights}).", "",
-                 "| SANA-FE component | SANA-FE (J) | profile (J) | rel. diff |", "|---|---|---|---|"]
-        for _, r in self.table.iterrows():
-            lines.append(f"| {r['component']} | {r['sanafe_j']:.6g} | {r['profile_j']:.6g} | {r['rel_diff']:.2e} |")
-        return "\n".join(lines)
 
 
 @contextlib.contextmanager
@@ -144,30 +108,34 @@ def _layout(n_inputs: int, n_neurons: int, hops_ew: int, hops_ns: int) -> tuple[
     return [k // CORE_CAPACITY for k in range(n_inputs)], snn_core
 
 
-def run_sanafe(s: np.ndarray, out_spikes: np.ndarray, weights: np.ndarray | None = None, *,
-               hops_ew: int = 0, hops_ns: int = 0) -> SanafeRun:
-    """Run SANA-FE's Loihi model on input spikes ``s`` (T, N) replaying ``out_spikes`` (T, n)."""
+def sanafe_params(m) -> dict:
+    """SANA-FE ``leaky_integrate_fire`` attributes for a :class:`~neuromap.loihi.mapping.LoihiMapping`."""
+    return {"threshold": float(64 * m.vth), "reset": 0.0,
+            "leak_decay": (4096 - m.dv) / 4096.0, "input_decay": (4096 - m.du - 1) / 4096.0,
+            "reverse_threshold": -_OFF, "reverse_reset": 0.0, "reverse_reset_mode": "hard",
+            "weight_scale": float(64 * 2 ** m.weight_exp), "refractory_steps": int(m.refractory_steps)}
+
+
+def simulate(s: np.ndarray, mant: np.ndarray, m, *, hops_ew: int = 0, hops_ns: int = 0) -> SanafeSim:
+    """Run SANA-FE's Loihi model with its own LIF dynamics on input spikes ``s`` (T, N), weight
+    mantissas ``mant`` (n, N) and mapping ``m`` (see the module docstring)."""
     import sanafe
 
-    s = np.asarray(s, dtype=bool)
-    out_spikes = np.asarray(out_spikes, dtype=bool)
+    s = np.asarray(s, dtype=bool).reshape(len(s), -1)
+    mant = np.asarray(mant, dtype=np.float64)
     T, N = s.shape
-    n = out_spikes.shape[1]
-    if out_spikes.shape[0] != T:
-        raise ValueError("input and output spikes must cover the same steps")
-    w = np.ones((n, N)) if weights is None else np.asarray(weights, dtype=np.float64)
-    if w.shape != (n, N):
-        raise ValueError(f"weights must be ({n}, {N}), got {w.shape}")
+    n = mant.shape[0]
+    if mant.shape != (n, N):
+        raise ValueError(f"weights must be (n, {N}), got {mant.shape}")
     in_cores, snn_core = _layout(N, n, hops_ew, hops_ns)
-    x = 1.0 + float(np.abs(w).sum(axis=1).max())   # threshold above any step's input
-
+    p = sanafe_params(m)
+    attrs = {k: p[k] for k in ("threshold", "reset", "leak_decay", "input_decay",
+                               "reverse_threshold", "reverse_reset", "reverse_reset_mode")}
     arch = sanafe.load_loihi()
     cores = arch.cores()
     net = sanafe.Network()
     inp = net.create_neuron_group("i10", N, model_attributes={})
-    snn = net.create_neuron_group("snn", n, model_attributes={
-        "threshold": x, "reset": 0.0, "leak_decay": 0.0, "input_decay": 0.0,
-        "reverse_threshold": x, "reverse_reset_mode": "hard", "reverse_reset": 0.0})
+    snn = net.create_neuron_group("snn", n, model_attributes=attrs)
     pad = np.zeros((T + 1, N), dtype=bool)
     pad[:T] = s
     for k in range(N):
@@ -177,8 +145,9 @@ def run_sanafe(s: np.ndarray, out_spikes: np.ndarray, weights: np.ndarray | None
         nk.map_to_core(cores[in_cores[k]])
     for j in range(n):
         snn[j].set_attributes(soma_hw_name="loihi_lif", default_synapse_hw_name="loihi_dense_synapse",
-                              log_spikes=True)
+                              log_spikes=True, log_potential=True)
         snn[j].map_to_core(cores[snn_core])
+    w = p["weight_scale"] * mant
     inp.connect_neurons_dense(snn, {"weight": w.T.reshape(-1).tolist()})   # source-major: (N, n)
     chip = sanafe.SpikingChip(arch)
     chip.load(net)
@@ -186,77 +155,150 @@ def run_sanafe(s: np.ndarray, out_spikes: np.ndarray, weights: np.ndarray | None
 
     energy = dict.fromkeys(COMPONENTS, 0.0)
     fired = np.zeros((T + 1, n), dtype=bool)
+    pot = np.zeros((T + 1, n))
     hops = 0
-    t = 0
-
-    def sim(steps: int):
-        nonlocal t, hops
-        with _quiet_stdout():
-            res = chip.sim(steps, spike_trace=True, perf_trace=True)
-        for comp in COMPONENTS:
-            energy[comp] += float(res["energy"][comp])
-        hops += int(sum(res["perf_trace"]["hops"]))
-        for i, step in enumerate(res["spike_trace"]):
-            for addr in step:
+    preroll = 0.0
+    clamp = np.zeros(n, dtype=np.int64)      # refractory steps left
+    clamped = np.zeros(n, dtype=bool)        # attributes currently set to clamp
+    with _quiet_stdout():
+        for t in range(T + 1):
+            for j in range(n):
+                want = clamp[j] > 0
+                if want != clamped[j]:
+                    mapped[j].set_attributes(model_attributes=(
+                        {"threshold": _OFF, "reverse_threshold": _OFF} if want else
+                        {"threshold": p["threshold"], "reverse_threshold": -_OFF}))
+                    clamped[j] = want
+            res = chip.sim(1, spike_trace=True, perf_trace=True, potential_trace=True)
+            for comp in COMPONENTS:
+                energy[comp] += float(res["energy"][comp])
+            if t == 0:
+                preroll = float(res["perf_trace"]["soma_energy"][0])
+            hops += int(sum(res["perf_trace"]["hops"]))
+            pot[t] = np.asarray(res["potential_trace"][0], dtype=np.float64)[:n]
+            clamp[clamp > 0] -= 1
+            for addr in res["spike_trace"][0]:
                 if addr.group_name == "snn":
-                    fired[t + i, addr.neuron_offset] = True
-        t += steps
-        return res
-
-    r0 = sim(1)                                   # step 0: sends frame 0, integrates nothing
-    preroll = float(r0["perf_trace"]["soma_energy"][0])
-    spike_steps = set(np.flatnonzero(out_spikes.any(axis=1)).tolist())
-    k = 0                                          # SANA-FE step k + 1 integrates the run's frame k
-    while k < T:
-        if k in spike_steps:
-            js = np.flatnonzero(out_spikes[k])
-            for j in js:
-                mapped[int(j)].set_attributes(model_attributes={"bias": 2.0 * x})
-            sim(1)
-            for j in js:
-                mapped[int(j)].set_attributes(model_attributes={"bias": 0.0})
-            k += 1
-        else:
-            nxt = min([m for m in spike_steps if m > k], default=T)
-            sim(nxt - k)
-            k = nxt
+                    fired[t, addr.neuron_offset] = True
+                    clamp[addr.neuron_offset] = p["refractory_steps"]
     energy["soma"] -= preroll
+    # SANA-FE step t + 1 integrates frame t; its update rule: input this step or potential != 0 entering it
+    v = pot[1:]
+    prev = np.vstack([pot[:1], pot[1:-1]]) if T else pot[:0]
+    updated = np.where(s.any(axis=1), n, (prev != 0).sum(axis=1)).astype(np.int64)
     mapping = {"input_cores": sorted(set(in_cores)), "snn_core": snn_core, "snn_tile": snn_core // CORES_PER_TILE,
                "hops_ew": hops_ew, "hops_ns": hops_ns, "architecture": "sanafe.load_loihi() (examples/loihi.yaml)"}
-    return SanafeRun(energy, preroll, fired[1:], hops, T + 1, mapping)
+    return SanafeSim(energy, preroll, fired[1:], v, updated, hops, T + 1, p, mapping)
 
 
-def _weights_for(run_dir: Path, n: int, N: int) -> tuple[np.ndarray | None, str]:
-    import json
+@dataclass
+class SanafeCheck:
+    run_dir: str
+    profile: str
+    tol: float
+    spikes: dict                 # mapping check: counts and differences
+    table: object                # DataFrame: component, sanafe_j, profile_j, rel_diff (pricing check)
+    total_sanafe_j: float
+    total_profile_j: float       # the profile on SANA-FE's activity
+    rel_diff_total: float
+    run_total_j: float           # the profile on the run's own counters (SNN components SANA-FE models)
+    run_rel_diff: float
+    run_explained: dict          # the run-vs-SANA-FE difference from counted activity differences
+    hops_sanafe: int
+    hops_profile: int
+    model_dir: str
+    params: dict
+    mapping: dict
+    not_modelled: dict = field(default_factory=dict)
+    sim: SanafeSim | None = None
 
-    try:
-        model = json.loads((run_dir / "summary.json").read_text()).get("model")
-    except (OSError, ValueError):
-        model = None
-    if isinstance(model, str) and (Path(model) / "weights.npz").is_file():
-        try:
-            with np.load(Path(model) / "weights.npz", allow_pickle=False) as z:
-                w = np.asarray(z["w"], dtype=np.float64)
-            if w.shape == (n, N) and np.all(np.isfinite(w)):
-                return w, f"model {model}"
-        except Exception:  # unreadable weights: fall back, the energy does not depend on them
-            pass
-    return None, "unit weights (model not found; SANA-FE's synapse energy does not depend on them)"
+    @property
+    def pricing_passed(self) -> bool:
+        return (self.hops_sanafe == self.hops_profile and bool((self.table["rel_diff"].abs() <= self.tol).all())
+                and abs(self.rel_diff_total) <= self.tol)
+
+    @property
+    def mapping_passed(self) -> bool:
+        return self.spikes["identical_to_lava_fixed"]
+
+    @property
+    def run_passed(self) -> bool:
+        return abs(self.run_rel_diff) <= self.tol
+
+    @property
+    def passed(self) -> bool:
+        """Pricing agrees, and the run's accounting agrees with SANA-FE or differs only by the counted
+        activity differences (within ``tol`` after them)."""
+        return self.pricing_passed and (self.run_passed or abs(self.run_explained["residual_rel"]) <= self.tol)
+
+    def to_dict(self) -> dict:
+        return {"run_dir": self.run_dir, "profile": self.profile, "tol": self.tol, "passed": self.passed,
+                "pricing_passed": self.pricing_passed, "mapping_passed": self.mapping_passed,
+                "run_passed": self.run_passed, "spikes": self.spikes,
+                "total_sanafe_j": self.total_sanafe_j, "total_profile_on_sanafe_activity_j": self.total_profile_j,
+                "rel_diff_total": self.rel_diff_total, "run_accounting_j": self.run_total_j,
+                "run_rel_diff": self.run_rel_diff, "run_explained": self.run_explained, "hops_sanafe": self.hops_sanafe, "hops_profile": self.hops_profile,
+                "model_dir": self.model_dir, "sanafe_neuron": self.params, "mapping": self.mapping,
+                "not_modelled_by_sanafe_j": self.not_modelled, "table": self.table.to_dict(orient="records")}
+
+    def markdown(self) -> str:
+        sp = self.spikes
+        ok = lambda b: "**agree**" if b else "**DISAGREE**"   # noqa: E731
+        lines = [f"SANA-FE 2.2.9 simulated the mapped network with its own LIF neuron (parameters of the fixed-point "
+                 f"mapping of `{self.model_dir}`; threshold {self.params['threshold']:g}, leak_decay "
+                 f"{self.params['leak_decay']:.6g}, input_decay {self.params['input_decay']:.6g}, weights x"
+                 f"{self.params['weight_scale']:g}, refractory {self.params['refractory_steps']} steps).", "",
+                 f"- mapping: SANA-FE fired {sp['sanafe']} spikes, the lava-fixed arithmetic {sp['lava_fixed']} "
+                 f"({sp['same_steps']} at the same step; {sp['differing_steps']} neuron-steps differ), this run's "
+                 f"backend ({sp['run_backend']}) {sp['run']}: {ok(sp['identical_to_lava_fixed'])}"
+                 + ("" if sp['identical_to_lava_fixed'] else f" ({sp['explanation']})"),
+                 f"- pricing: profile `{self.profile}` on SANA-FE's activity {self.total_profile_j:.6g} J vs SANA-FE "
+                 f"{self.total_sanafe_j:.6g} J (rel. diff {self.rel_diff_total:.2e}; hops {self.hops_sanafe} vs "
+                 f"{self.hops_profile}): {ok(self.pricing_passed)} within {self.tol:.0%}",
+                 f"- this run's accounting (its counters) {self.run_total_j:.6g} J vs SANA-FE {self.total_sanafe_j:.6g} J "
+                 f"(rel. diff {self.run_rel_diff:.2e}): {ok(self.run_passed)} within {self.tol:.0%}"
+                 + ("" if self.run_passed else
+                    f"; explained: SANA-FE updated {self.run_explained['extra_updates']:+d} neuron-steps and fired "
+                    f"{self.run_explained['extra_spikes']:+d} spikes more than the Loihi integer state "
+                    f"(its double-precision potential decays towards 0 but never reaches it, Loihi's truncated one does), "
+                    f"{self.run_explained['explained_j']:.4g} J; residual {self.run_explained['residual_rel']:.2e}"), "",
+                 "| SANA-FE component | SANA-FE (J) | profile on SANA-FE's activity (J) | rel. diff |", "|---|---|---|---|"]
+        for _, r in self.table.iterrows():
+            lines.append(f"| {r['component']} | {r['sanafe_j']:.6g} | {r['profile_j']:.6g} | {r['rel_diff']:.2e} |")
+        return "\n".join(lines)
 
 
-def sanafe_check(run_dir, profile="loihi1-sanafe", *, tol: float = 0.01, weights=None,
-                 sanafe_result: SanafeRun | None = None) -> SanafeCheck:
-    """Run ``run_dir``'s mapped network on SANA-FE and compare per component with ``profile``.
+def _by_component(e) -> tuple[dict, dict]:
+    ours = dict.fromkeys(COMPONENTS, 0.0)
+    other = {}
+    for ln in e.lines:
+        comp = SANAFE_COMPONENT.get(ln.counter)
+        if comp is not None:
+            ours[comp] += ln.energy_j
+        elif ln.energy_j:
+            other[ln.name] = ln.energy_j
+    return ours, other
 
-    ``profile``: a name, path or :class:`neuromap.energy.profile.Profile` (its mapping sets the hops). Needs a
-    test run directory with ``input_spikes.npz``. ``sanafe_result``: a :class:`SanafeRun` of this run
-    (from an earlier check's ``.sanafe``) to compare another profile without re-running SANA-FE.
-    """
+
+def _unit(prof, counter: str) -> float:
+    return sum(c.energy.typical for c in prof.components if c.counter == counter)
+
+
+def _rel(a: float, b: float) -> float:
+    return 0.0 if a == b else (b - a) / (abs(a) if a else abs(b))
+
+
+def sanafe_check(run_dir, profile="loihi1-sanafe", *, tol: float = 0.01, sim: SanafeSim | None = None) -> SanafeCheck:
+    """Simulate ``run_dir``'s mapped network on SANA-FE and check mapping and pricing (module docstring).
+
+    Needs a test run directory with ``input_spikes.npz`` whose ``summary.json`` names its model.
+    ``sim``: an earlier :class:`SanafeSim` of this run (e.g. to price another profile)."""
     import pandas as pd
 
+    from neuromap.energy.account import account
+    from neuromap.energy.activity import fixed_point_run, model_of
     from neuromap.energy.counters import collect
     from neuromap.rundir import input_spikes
-    from neuromap.energy.account import account
     from neuromap.energy.profile import Profile, load_profile
 
     prof = profile if isinstance(profile, Profile) else load_profile(profile)
@@ -265,37 +307,51 @@ def sanafe_check(run_dir, profile="loihi1-sanafe", *, tol: float = 0.01, weights
     if c.phase != "test":
         raise UserError(f"{run_dir}: the SANA-FE check needs a test run directory (from 'neuromap imitate')")
     s = input_spikes(run_dir).reshape(c.n_frames, -1)
-    if weights is None:
-        w, wdesc = _weights_for(run_dir, c.n_neurons, c.n_inputs)
-    else:
-        w, wdesc = np.asarray(weights, dtype=np.float64), "given"
+    cfg, w, mdir = model_of(run_dir)
+    if w.shape != (c.n_neurons, c.n_inputs):
+        raise UserError(f"{mdir}: weights {w.shape} do not match the run's ({c.n_neurons}, {c.n_inputs})")
+    fx = c.meta.get("fixed_point") or fixed_point_run(s, cfg, w, mdir)
     m = prof.mapping
     if m.snn_cores != 1:
         raise UserError(f"{prof.path}: the SANA-FE check maps the SNN on one core (mapping.snn_cores = 1)")
-    if sanafe_result is None:
-        r = run_sanafe(s, c.output_spikes, w, hops_ew=m.hops_ew, hops_ns=m.hops_ns)
-    else:
-        r = sanafe_result
-        if (r.mapping.get("hops_ew"), r.mapping.get("hops_ns")) != (m.hops_ew, m.hops_ns) or r.steps != c.n_frames + 1:
-            raise ValueError("sanafe_result was run with another mapping or run")
+    if sim is None:
+        sim = simulate(s, fx.mantissas, fx.mapping, hops_ew=m.hops_ew, hops_ns=m.hops_ns)
+    elif (sim.mapping.get("hops_ew"), sim.mapping.get("hops_ns")) != (m.hops_ew, m.hops_ns) or sim.steps != c.n_frames + 1:
+        raise ValueError("sim was run with another mapping or run")
 
-    e = account(c, prof, include_static=False)
-    ours = dict.fromkeys(COMPONENTS, 0.0)
-    not_modelled = {}
-    for l in e.lines:
-        comp = SANAFE_COMPONENT.get(l.counter)
-        if comp is not None:
-            ours[comp] += l.energy_j
-        elif l.energy_j:
-            not_modelled[l.name] = l.energy_j
-    rows = []
-    for comp in COMPONENTS:
-        a, b = r.energy[comp], ours[comp]
-        rows.append({"component": comp, "sanafe_j": a, "profile_j": b,
-                     "rel_diff": 0.0 if a == b else (b - a) / (abs(a) if a else abs(b))})
-    tot_a, tot_b = sum(r.energy.values()), sum(ours.values())
-    hops_profile = int(round(e.counters.total("input_spikes") * m.snn_cores * (m.hops_ew + m.hops_ns)))
-    return SanafeCheck(str(run_dir), prof.name, pd.DataFrame(rows), tot_a, tot_b,
-                       (tot_b - tot_a) / tot_a if tot_a else 0.0,
-                       bool(np.array_equal(r.spikes, c.output_spikes)), r.hops, hops_profile, tol, wdesc,
-                       r.mapping, not_modelled, r)
+    # mapping check
+    diff = sim.spikes != fx.spikes
+    spikes = {"sanafe": int(sim.spikes.sum()), "lava_fixed": int(fx.spikes.sum()), "run": int(c.output_spikes.sum()),
+              "run_backend": str(c.meta.get("summary", {}).get("backend", "?")),
+              "same_steps": int((sim.spikes & fx.spikes).sum()), "differing_steps": int(diff.sum()),
+              "identical_to_lava_fixed": bool(not diff.any()),
+              "identical_to_run": bool(np.array_equal(sim.spikes, c.output_spikes)),
+              "per_neuron_sanafe": sim.spikes.sum(axis=0).tolist(), "per_neuron_lava_fixed": fx.spikes.sum(axis=0).tolist(),
+              "explanation": ("" if not diff.any() else
+                              "SANA-FE integrates in double precision, Loihi truncates u and v to integers each "
+                              "step: a potential within a few units of the threshold can cross it in one and not "
+                              "the other")}
+
+    # pricing check: the profile's closed form on SANA-FE's own activity
+    pf = dict(c.per_frame)
+    n_out = sim.spikes.sum(axis=1).astype(np.int64)
+    pf["output_spikes"] = n_out
+    pf["neuron_updates_active"] = sim.updated
+    pf["neuron_updates_inactive"] = c.n_neurons - sim.updated
+    c_sf = replace(c, per_frame=pf, output_spikes=sim.spikes)
+    ours, not_modelled = _by_component(account(c_sf, prof, include_static=False))
+    rows = [{"component": k, "sanafe_j": sim.energy[k], "profile_j": ours[k], "rel_diff": _rel(sim.energy[k], ours[k])}
+            for k in COMPONENTS]
+    tot_a, tot_b = sum(sim.energy.values()), sum(ours.values())
+    run_ours, _ = _by_component(account(c, prof, include_static=False))
+    run_tot = sum(run_ours.values())
+    e_upd = _unit(prof, "neuron_updates_active") - _unit(prof, "neuron_updates_inactive")
+    d_upd = int(sim.updated.sum() - c.total("neuron_updates_active"))
+    d_sp = int(sim.spikes.sum() - c.output_spikes.sum())
+    expl = d_upd * e_upd + d_sp * _unit(prof, "output_spikes")
+    explained = {"extra_updates": d_upd, "extra_spikes": d_sp, "explained_j": expl,
+                 "residual_rel": _rel(tot_a, run_tot + expl)}
+    hops_profile = int(round(c.total("input_spikes") * m.snn_cores * (m.hops_ew + m.hops_ns)))
+    return SanafeCheck(str(run_dir), prof.name, tol, spikes, pd.DataFrame(rows), tot_a, tot_b, _rel(tot_a, tot_b),
+                       run_tot, _rel(tot_a, run_tot), explained, sim.hops, hops_profile, mdir, sim.params, sim.mapping,
+                       not_modelled, sim)

@@ -9,10 +9,14 @@ from neuromap.errors import UserError
 
 
 def write_energy(run_dir, profile, out_dir, *, include_static: bool | None = None, hops_ew=None, hops_ns=None,
-                 sanafe_check: bool = False) -> dict:
+                 sanafe_check: bool | None = None) -> dict:
     """Account ``run_dir`` (and, for a test run, the training phase of its model) and write
     ``energy.json``, ``energy.csv`` (components x scopes), ``energy_frames.csv`` and ``energy.md``
-    atomically into ``out_dir``. Returns the energy.json dict."""
+    atomically into ``out_dir``. Returns the energy.json dict.
+
+    ``sanafe_check``: also simulate the mapped network on SANA-FE (:mod:`neuromap.energy.sanafe`)
+    and write ``sanafe_check.json``; None (default) does so for profile ``loihi1-sanafe`` on a test
+    run (a run without input spikes or model is then accounted with a note), True insists on it."""
     import pandas as pd
 
     from neuromap.energy.counters import collect, training_dir_of
@@ -31,12 +35,20 @@ def write_energy(run_dir, profile, out_dir, *, include_static: bool | None = Non
             train_note = f"training phase ({tdir}) not accounted: {exc}"
             energies[c.phase].notes.append(train_note)
     check = None
+    auto = sanafe_check is None
+    if auto:
+        sanafe_check = prof.name == "loihi1-sanafe" and c.phase == "test"
     if sanafe_check:
         from neuromap.energy.sanafe import sanafe_check as _check
 
         ref = prof if prof.name == "loihi1-sanafe" else load_profile("loihi1-sanafe").with_mapping(
             hops_ew=prof.mapping.hops_ew, hops_ns=prof.mapping.hops_ns)
-        check = _check(run_dir, ref)
+        try:
+            check = _check(run_dir, ref)
+        except UserError as exc:
+            if not auto:
+                raise
+            energies[c.phase].notes.append(f"no SANA-FE simulation: {exc}")
     main = energies[c.phase]
     doc = main.to_dict()
     doc["phases"] = {ph: (e.to_dict() if ph != c.phase else "this document") for ph, e in energies.items()}

@@ -1,0 +1,80 @@
+r"""Which neuron-steps a Loihi core updates: the fixed-point (CUBA) twin of a run's model.
+
+A Loihi compartment is serviced every step; it is *updated* (the energy of an active neuron)
+when it has state to change. SANA-FE's Loihi soma (``loihi_lif``, sanafe 2.2.9, measured) charges
+``energy_update_neuron`` in step k exactly when a synaptic event reaches the neuron in step k (any
+weight, zero included) or its membrane potential entering the step is non-zero:
+
+.. math::
+
+    A[k] = \sum_j \big[\,L_{10}[k] > 0 \;\lor\; v_j[k-1] \ne 0\,\big]
+
+(dense fan-out: every input spike reaches all n neurons). With the model's slow membrane
+(tau = 4 s) a neuron that received input keeps a non-zero v for hundreds of steps, so counting
+only steps with input or a spike (the fallback when the run's model is not found) undercounts.
+``v`` is the integer state of :func:`neuromap.loihi.mapping.loihi_run` (bit-exact with the
+``lava-fixed`` backend), driven by the run's input spikes with the run's model's weights; on
+the chip v decays to exactly 0 by truncation, after a spike it is reset to 0 and held there
+for the refractory period.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from neuromap.errors import UserError
+
+
+@dataclass
+class FixedPointRun:
+    """The run's model on the Loihi fixed-point mapping, driven by the run's input spikes."""
+
+    mapping: object          # neuromap.loihi.mapping.LoihiMapping
+    mantissas: np.ndarray    # (n, N) int weight mantissas
+    spikes: np.ndarray       # (T, n) bool
+    v: np.ndarray            # (T, n) int64, after each step
+    model_dir: str
+
+
+def model_of(run_dir) -> tuple[object, np.ndarray, str]:
+    """(cfg, w, model_dir) of the model a test run was made with (``summary.json`` ``model``).
+
+    Raises :class:`UserError` when the run names no model or its directory is unreadable."""
+    from neuromap.rundir import load_trained
+
+    run_dir = Path(run_dir)
+    try:
+        m = json.loads((run_dir / "summary.json").read_text()).get("model")
+    except (OSError, ValueError):
+        m = None
+    if not isinstance(m, str):
+        raise UserError(f"{run_dir}: summary.json names no model directory ('model')")
+    p = Path(m)
+    if not p.is_absolute() and not p.exists():
+        p = run_dir / m
+    cfg, w = load_trained(p)
+    return cfg, w, str(p)
+
+
+def fixed_point_run(s: np.ndarray, cfg, w: np.ndarray, model_dir: str = "") -> FixedPointRun:
+    """Run the integer twin of ``lava-fixed`` (mapping parameters of :func:`map_model`) on ``s`` (T, N)."""
+    from neuromap.loihi.mapping import loihi_run, map_model
+
+    m = map_model(cfg, w)
+    mant = m.quantize(w)
+    spikes, _u, v = loihi_run(np.asarray(s, dtype=bool), mant, m)
+    return FixedPointRun(m, mant, spikes, v, model_dir)
+
+
+def active_updates(s: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Per-frame count of updated neurons (module docstring): input this step or v entering it non-zero."""
+    s = np.asarray(s, dtype=bool).reshape(len(s), -1)
+    v = np.asarray(v)
+    n = v.shape[1]
+    prev_nonzero = np.zeros_like(v, dtype=bool)
+    prev_nonzero[1:] = v[:-1] != 0
+    has_input = s.any(axis=1)
+    return np.where(has_input, n, prev_nonzero.sum(axis=1)).astype(np.int64)
