@@ -42,7 +42,7 @@ def make_run(tmp, T=160, N=36, seed=3, bursts=None):
     s = np.zeros((T, N), dtype=bool)
     for start, j, n_pix, frames in (bursts or [(3, 0, 4, 3), (20, 2, 1, 1), (40, 4, 6, 5), (90, 1, 3, 4), (130, 5, 2, 2)]):
         s[start:start + frames, 6 * j:6 * j + n_pix] = True
-    from neuromap.preprocess import load_trained
+    from neuromap.rundir import load_trained
 
     cfg, wt = load_trained(model)
     fx = fixed_point_run(s, cfg, wt)
