@@ -1,5 +1,10 @@
 r"""Every Lava ``Process`` and ``ProcessModel`` of neuromap, in one module.
 
+Lava plumbing: the model semantics of the float neurons and of Algorithm 1 are
+:mod:`neuromap.snn.model`'s, called from the ProcessModels below. Models whose code is the same in
+float and fixed point are one class tagged for both (``@tag("floating_pt", "fixed_pt")``: Lava's
+``RunConfig`` selects a model whose tag list contains the requested tag).
+
 Lava's compiler executes every ``.py`` file in the folder of a Process class, once per module of
 the package, for every process it compiles (measured: 4 files here meant 20 executions per
 process and ~0.4 s per network), so the processes live in this single file.
@@ -38,15 +43,9 @@ AND, just over 0 for OR) is built from Lava's own ``Sparse`` and ``LIF`` in
 
 **Neurons**: the paper's conductance LIF, and Loihi's CUBA LIF with a refractory period.
 
-``CondLIF`` (``floating_pt``) is :mod:`neuromap.snn.reference` step for step. With drive
-:math:`a[k]` arriving on ``a_in`` (the synaptic sum :math:`W s` of the frame this step stands
-for), in this order:
-
-1. :math:`g \leftarrow g\,(1 - \Delta t/\tau_{g_e}) + a[k]`
-2. if refractory (:math:`r > 0`): :math:`V \leftarrow V_{reset}`, :math:`r \leftarrow r - 1`;
-   else :math:`V \leftarrow V + \frac{\Delta t}{\tau}\big((V_{rest} - V) + g\,(V_{exc} - V)\big)`
-3. spike iff not refractory and :math:`V \ge V_{thresh}`; then :math:`V \leftarrow V_{reset}`,
-   :math:`r \leftarrow n_{ref}`.
+``CondLIF`` (``floating_pt``) runs :func:`neuromap.snn.model.neuron_step` (the one definition of
+the neuron, equations in :mod:`neuromap.snn.model`) on its own Vars, with the drive :math:`a[k]`
+arriving on ``a_in`` (the synaptic sum :math:`W s` of the frame this step stands for).
 
 ``RefractoryLIF`` extends Lava's ``LIF`` (current-based, Loihi's neuron) with Loihi's refractory
 delay. ``fixed_pt`` extends Lava's bit-accurate ``PyLifModelBitAcc`` (24-bit u and v, 12-bit
@@ -71,14 +70,9 @@ learning neuron whose third factor is the leg label (fixed point, for Lava's lea
 
 ``Alg1Dense`` (``floating_pt``) is a dense connection ``a = W s`` (sent one step later, like
 Lava's ``Dense``) that also receives the leg label L of the frame on ``label_in`` and then applies
-the paper's Algorithm 1 to its own weights, exactly as :func:`neuromap.snn.reference.update_weights`
-(after the drive of that frame was computed with the old weights): if any pixel of s is lit and
-L > 0, with :math:`t = (k_0 + k)\,\Delta t` (k the frame index, :math:`k_0` = ``step0``),
-
-.. math::
-
-    p = \omega e^{-\alpha t},\quad m = \sigma e^{-\beta t},\qquad
-    W_L[s=1] \mathrel{+}= p,\quad W_L[s=0] \mathrel{-}= m,\qquad W \leftarrow \mathrm{clip}(W, w_{min}, w_{max}).
+the paper's Algorithm 1 to its own weights with :func:`neuromap.snn.model.alg1_update` (after
+the drive of that frame was computed with the old weights), at training time
+:math:`t = (k_0 + k)\,\Delta t` (k the frame index, :math:`k_0` = ``step0``).
 
 ``LabelLIF`` (``fixed_pt``) is Lava's ``LearningLIF`` (Loihi's integer CUBA neuron with the
 learning ports) plus the refractory delay of ``RefractoryLIF``.
@@ -115,6 +109,8 @@ from lava.proc.dense.models import AbstractPyDenseModelBitAcc, PyLearningDenseMo
 from lava.proc.dense.process import LearningDense
 from lava.proc.lif.models import AbstractPyLifModelFixed, AbstractPyLifModelFloat, PyLifModelBitAcc
 from lava.proc.lif.process import LIF, LearningLIF
+
+from neuromap.snn.model import Alg1Params, CondLIFParams, alg1_update, neuron_step
 
 
 # =============================================================================================
@@ -203,17 +199,9 @@ class _AbstractFrameSourceModel(PyLoihiProcessModel):
 
 @implements(proc=FrameSource, protocol=LoihiProtocol)
 @requires(CPU)
-@tag("floating_pt")
-class PyFrameSourceModelFloat(_AbstractFrameSourceModel):
-    """Float tag: bits as ``bool``; models downstream read them as 0/1."""
-    s_out: PyOutPort = LavaPyType(PyOutPort.VEC_DENSE, bool, precision=1)
-
-
-@implements(proc=FrameSource, protocol=LoihiProtocol)
-@requires(CPU)
-@tag("fixed_pt")
-class PyFrameSourceModelFixed(_AbstractFrameSourceModel):
-    """Fixed tag: same bits (binary spikes are the same in both tags)."""
+@tag("floating_pt", "fixed_pt")
+class PyFrameSourceModel(_AbstractFrameSourceModel):
+    """Both tags: bits as ``bool`` (binary spikes are the same in float and fixed point)."""
     s_out: PyOutPort = LavaPyType(PyOutPort.VEC_DENSE, bool, precision=1)
 
 
@@ -230,16 +218,9 @@ class _AbstractPackedSourceModel(_AbstractFrameSourceModel):
 
 @implements(proc=PackedFrameSource, protocol=LoihiProtocol)
 @requires(CPU)
-@tag("floating_pt")
-class PyPackedFrameSourceModelFloat(_AbstractPackedSourceModel):
-    pass
-
-
-@implements(proc=PackedFrameSource, protocol=LoihiProtocol)
-@requires(CPU)
-@tag("fixed_pt")
-class PyPackedFrameSourceModelFixed(_AbstractPackedSourceModel):
-    pass
+@tag("floating_pt", "fixed_pt")
+class PyPackedFrameSourceModel(_AbstractPackedSourceModel):
+    """Both tags: packed ``uint8`` bytes."""
 
 
 class BitUnpack(AbstractProcess):
@@ -275,15 +256,9 @@ class _AbstractBitUnpackModel(PyLoihiProcessModel):
 
 @implements(proc=BitUnpack, protocol=LoihiProtocol)
 @requires(CPU)
-@tag("floating_pt")
-class PyBitUnpackModelFloat(_AbstractBitUnpackModel):
-    s_out: PyOutPort = LavaPyType(PyOutPort.VEC_DENSE, np.int8, precision=1)
-
-
-@implements(proc=BitUnpack, protocol=LoihiProtocol)
-@requires(CPU)
-@tag("fixed_pt")
-class PyBitUnpackModelFixed(_AbstractBitUnpackModel):
+@tag("floating_pt", "fixed_pt")
+class PyBitUnpackModel(_AbstractBitUnpackModel):
+    """Both tags: the unpacked bits as ``int8`` 0/1."""
     s_out: PyOutPort = LavaPyType(PyOutPort.VEC_DENSE, np.int8, precision=1)
 
 
@@ -400,40 +375,20 @@ class _AbstractPoolModel(PyLoihiProcessModel):
         self.s_out.send(out.reshape(-1) if self._flat else out)
 
 
-class _AndModel(_AbstractPoolModel):
+@implements(proc=AndPool, protocol=LoihiProtocol)
+@requires(CPU)
+@tag("floating_pt", "fixed_pt")
+class PyAndPoolModel(_AbstractPoolModel):
+    """AND pool, both tags (binary in, binary out: the same bits in float and fixed point)."""
     _all = True
 
 
-class _OrModel(_AbstractPoolModel):
+@implements(proc=OrPool, protocol=LoihiProtocol)
+@requires(CPU)
+@tag("floating_pt", "fixed_pt")
+class PyOrPoolModel(_AbstractPoolModel):
+    """OR pool, both tags."""
     _all = False
-
-
-@implements(proc=AndPool, protocol=LoihiProtocol)
-@requires(CPU)
-@tag("floating_pt")
-class PyAndPoolModelFloat(_AndModel):
-    """AND pool, float tag (binary in, binary out: the same bits as the fixed tag)."""
-
-
-@implements(proc=AndPool, protocol=LoihiProtocol)
-@requires(CPU)
-@tag("fixed_pt")
-class PyAndPoolModelFixed(_AndModel):
-    """AND pool, fixed tag."""
-
-
-@implements(proc=OrPool, protocol=LoihiProtocol)
-@requires(CPU)
-@tag("floating_pt")
-class PyOrPoolModelFloat(_OrModel):
-    """OR pool, float tag."""
-
-
-@implements(proc=OrPool, protocol=LoihiProtocol)
-@requires(CPU)
-@tag("fixed_pt")
-class PyOrPoolModelFixed(_OrModel):
-    """OR pool, fixed tag."""
 
 
 # =============================================================================================
@@ -467,7 +422,7 @@ class CondLIF(AbstractProcess):
 @requires(CPU)
 @tag("floating_pt")
 class PyCondLIFModelFloat(PyLoihiProcessModel):
-    """Forward-Euler conductance LIF in float64, the exact update order of the numpy reference."""
+    """Forward-Euler conductance LIF in float64: :func:`neuromap.snn.model.neuron_step`."""
 
     a_in: PyInPort = LavaPyType(PyInPort.VEC_DENSE, float)
     s_out: PyOutPort = LavaPyType(PyOutPort.VEC_DENSE, bool, precision=1)
@@ -480,10 +435,8 @@ class PyCondLIFModelFloat(PyLoihiProcessModel):
     def __init__(self, proc_params):
         super().__init__(proc_params)
         p = proc_params
-        self._dt, self._tau, self._tau_ge = p["dt"], p["tau"], p["tau_ge"]
-        self._v_rest, self._v_exc = p["v_rest"], p["v_exc"]
-        self._v_thresh, self._v_reset = p["v_thresh"], p["v_reset"]
-        self._n_ref = p["refractory_steps"]
+        self._p = CondLIFParams(dt=p["dt"], tau=p["tau"], tau_ge=p["tau_ge"], v_rest=p["v_rest"], v_exc=p["v_exc"],
+                                v_thresh=p["v_thresh"], v_reset=p["v_reset"], refractory_steps=p["refractory_steps"])
         self._start = p["start"]
 
     def run_spk(self) -> None:
@@ -493,20 +446,10 @@ class PyCondLIFModelFloat(PyLoihiProcessModel):
             self.v_out.send(self.v)
             self.g_out.send(self.g)
             return
-        # identical expressions (and order) to neuromap.snn.reference.step
-        g = self.g * (1.0 - self._dt / self._tau_ge)
-        g += drive
-        clamped = self.refrac > 0
-        v = self.v
-        v_new = v + (self._dt / self._tau) * ((self._v_rest - v) + g * (self._v_exc - v))
-        v_new[clamped] = self._v_reset
-        refrac = self.refrac.copy()
-        refrac[clamped] -= 1
-        spikes = (~clamped) & (v_new >= self._v_thresh)
-        v_new[spikes] = self._v_reset
-        refrac[spikes] = self._n_ref
+        # the one definition of the step (neuromap.snn.model), on this model's own Vars
+        v, g, refrac, spikes = neuron_step(self.v, self.g, self.refrac, drive, self._p)
         self.g[:] = g
-        self.v[:] = v_new
+        self.v[:] = v
         self.refrac[:] = refrac
         self.s_out.send(spikes)
         self.v_out.send(self.v)
@@ -645,7 +588,7 @@ class Alg1Dense(AbstractProcess):
 @requires(CPU)
 @tag("floating_pt")
 class PyAlg1DenseModelFloat(PyLoihiProcessModel):
-    """Algorithm 1 in float64, the same expressions as the numpy reference."""
+    """Algorithm 1 in float64: :func:`neuromap.snn.model.alg1_update` on this model's weights."""
 
     s_in: PyInPort = LavaPyType(PyInPort.VEC_DENSE, bool, precision=1)
     label_in: PyInPort = LavaPyType(PyInPort.VEC_DENSE, np.int32, precision=8)
@@ -657,8 +600,8 @@ class PyAlg1DenseModelFloat(PyLoihiProcessModel):
     def __init__(self, proc_params):
         super().__init__(proc_params)
         p = proc_params
-        self._omega, self._alpha, self._sigma, self._beta = p["omega"], p["alpha"], p["sigma"], p["beta"]
-        self._w_min, self._w_max, self._dt = p["w_min"], p["w_max"], p["dt"]
+        self._p = Alg1Params(omega=p["omega"], alpha=p["alpha"], sigma=p["sigma"], beta=p["beta"],
+                             w_min=p["w_min"], w_max=p["w_max"], dt=p["dt"])
         self._step0, self._lead = p["step0"], p["lead"]
         self._dump_path, self._dump_at = p["dump_path"], p["dump_at"]
 
@@ -670,12 +613,7 @@ class PyAlg1DenseModelFloat(PyLoihiProcessModel):
         self.a_buff = self.weights[:, lit].sum(axis=1)
         k = self.time_step - 1 - self._lead
         if k >= 0 and lit.size and label > 0:
-            t = (self._step0 + k) * self._dt
-            p = self._omega * np.exp(-self._alpha * t)
-            m = self._sigma * np.exp(-self._beta * t)
-            row = self.weights[label - 1]
-            row += np.where(s, p, -m)
-            np.clip(row, self._w_min, self._w_max, out=row)
+            alg1_update(self.weights, s, label, (self._step0 + k) * self._p.dt, self._p)
             self.n_updates[0] += 1
         if self._dump_path is not None and self.time_step == self._dump_at:
             np.save(self._dump_path, self.weights)
