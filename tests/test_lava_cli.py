@@ -81,3 +81,79 @@ def test_validate_failed_backend_exit_code(demo_recordings, trained_model, tmp_p
     assert rc == 3 and not out.exists()
     assert err == ["error: validate: backend lava failed: RuntimeError: simulated crash",
                    "error: validate: backend lava-fixed failed: RuntimeError: simulated crash"]
+
+
+@pytest.mark.parametrize("backend,andpool", [("lava", None), ("lava", "neurons"), ("lava-fixed", "logic")])
+def test_imitate_andpool_in_lava(demo_recordings, trained_model, tmp_path, backend, andpool):
+    """The demo's tripod through one Lava network from events to spikes: the summary says which
+    Andpool ran and how many Lava processes; spikes identical to numpy's (lava) / within the fixed
+    mapping's tolerance (lava-fixed: same hits)."""
+    tri = str(demo_recordings["tripod"])
+    ref = tmp_path / "numpy"
+    assert main(["imitate", tri, "--model", str(trained_model), "--out", str(ref)]) == 0
+    out = tmp_path / "lava"
+    args = ["imitate", tri, "--model", str(trained_model), "--out", str(out), "--backend", backend]
+    if andpool:
+        args += ["--andpool", andpool]
+    assert main(args) == 0
+    s = json.loads((out / "summary.json").read_text())
+    r = json.loads((ref / "summary.json").read_text())
+    a = s["andpool"]
+    assert a["form"] == (andpool or "logic") and a["ran_in"] == "lava" and a["i10_equal_host"] is True
+    # source, Andpool (1 process, or unpack + Sparse + LIF), synapses, neurons, sinks (i10, spikes, 2 traces)
+    assert a["lava_processes"] == (8 if a["form"] == "logic" else 10), a["processes"]
+    assert "PackedFrameSource" in a["processes"]
+    assert ("AndPool" in a["processes"]) == (a["form"] == "logic")
+    assert r["andpool"] == {"form": "host", "ran_in": "host (numpy, neuromap.pooling)"}
+    with np.load(out / "input_spikes.npz") as z1, np.load(ref / "input_spikes.npz") as z2:
+        assert np.array_equal(z1["s"], z2["s"])
+    import pandas as pd
+
+    got, exp = pd.read_csv(out / "spikes.csv"), pd.read_csv(ref / "spikes.csv")
+    assert len(exp) >= 10
+    if backend == "lava":
+        assert got[["step", "neuron"]].values.tolist() == exp[["step", "neuron"]].values.tolist()
+    assert s["gait"]["hits"] == r["gait"]["hits"] and s["gait"]["false_spikes"] == r["gait"]["false_spikes"]
+
+
+def test_andpool_needs_lava(demo_recordings, trained_model, tmp_path, capsys):
+    out = tmp_path / "run"
+    rc = main(["imitate", str(demo_recordings["tripod"]), "--model", str(trained_model), "--out", str(out),
+               "--andpool", "logic"])
+    assert rc == 2 and not out.exists()
+    assert _errors(capsys) == ["error: --andpool logic runs the Andpool in Lava: it needs --backend lava or lava-fixed"]
+
+
+@pytest.fixture(scope="module")
+def numpy_model(demo_recordings, tmp_path_factory):
+    out = tmp_path_factory.mktemp("np") / "m"
+    assert main(["train", str(demo_recordings["train"]), "--out", str(out), "--roi", "auto", "--quiet"]) == 0
+    return out
+
+
+@pytest.mark.parametrize("backend", ["lava", "lava-fixed"])
+def test_train_in_lava(demo_recordings, numpy_model, tmp_path, backend):
+    """`train --backend lava|lava-fixed` end to end, Andpool and learning in one Lava network:
+    float weights identical to numpy's; fixed (Lava's learning engine) converges in the same loop
+    with the same gait; the learning counters come from the Lava run and equal the host's count."""
+    out = tmp_path / "m"
+    assert main(["train", str(demo_recordings["train"]), "--out", str(out), "--roi", "auto", "--backend", backend,
+                 "--quiet"]) == 0
+    t, tn = (json.loads((d / "training.json").read_text()) for d in (out, numpy_model))
+    s = json.loads((out / "summary.json").read_text())
+    assert s["andpool"]["ran_in"] == "lava" and s["andpool"]["form"] == "logic" and s["andpool"]["i10_equal_host"]
+    assert s["andpool"]["lava_runs"] == t["loops"]
+    assert s["weight_updates_counted_by"].startswith("lava")
+    assert s["weight_updates"] == s["weight_updates_host"] > 0
+    assert s["synapse_updates"] == s["weight_updates"] * s["n_inputs"]
+    with np.load(out / "weights.npz") as z, np.load(numpy_model / "weights.npz") as zn:
+        w, wn = z["w"], zn["w"]
+    if backend == "lava":
+        assert np.array_equal(w, wn)
+        assert t["per_loop"] == tn["per_loop"]
+    else:
+        assert t["iterations_to_converge"] == tn["iterations_to_converge"] and t["loops"] == tn["loops"]
+        assert [(p["hits"], p["false_spikes"]) for p in t["per_loop"]] == [(p["hits"], p["false_spikes"])
+                                                                          for p in tn["per_loop"]]
+        q = 5.0 / 255  # one 8-bit weight step (w_max / 255)
+        assert np.abs(w - wn).max() <= 0.2 * wn.max() and np.abs(w - wn).mean() < q

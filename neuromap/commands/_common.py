@@ -16,6 +16,12 @@ def add_deadline_arg(p) -> None:
                         "nothing is written to --out, one error: line, exit code 3")
 
 
+def add_andpool_arg(p) -> None:
+    p.add_argument("--andpool", default=None, choices=("logic", "neurons", "host"),
+                   help="Lava backends: where the 10x10 Andpool runs: 'logic' (default) or 'neurons' as Lava "
+                        "processes in the same network (which frames the events itself), 'host' = numpy first")
+
+
 def progress_bar(total, desc, unit, quiet=False):
     from tqdm.auto import tqdm
 

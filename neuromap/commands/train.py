@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 
-from neuromap.commands._common import add_deadline_arg, add_roi_arg, progress_bar
+from neuromap.commands._common import add_andpool_arg, add_deadline_arg, add_roi_arg, progress_bar
 from neuromap.snn import BACKENDS
 
 
@@ -13,6 +13,7 @@ def add_parser(sub) -> None:
     p.add_argument("--out", required=True, help="model directory to write (weights.npz, model.toml, training.json)")
     add_roi_arg(p)
     add_deadline_arg(p)
+    add_andpool_arg(p)
     p.add_argument("--backend", default="numpy", choices=BACKENDS)
     p.add_argument("--config", default="hexapod_gait", help="model spec: shipped name or TOML path")
     p.add_argument("--max-loops", type=int, default=None, help="cap on passes (default: the model's max_loops)")
@@ -36,7 +37,8 @@ def run(args) -> int:
             bar.set_postfix(hit=f"{sc.hits}/{sc.movements}", false=sc.false_spikes)
 
         res = train_to_dir(args.recording, args.out, roi=args.roi, backend=args.backend, config=args.config,
-                           max_loops=args.max_loops, progress=tick, deadline_s=args.deadline)
+                           max_loops=args.max_loops, progress=tick, deadline_s=args.deadline,
+                           andpool=args.andpool)
     status = (f"converged at loop {res.iterations_to_converge}" if res.iterations_to_converge
               else f"did not converge in {res.loops} loops")
     print(f"trained on {args.recording}: {status}; wrote {args.out}", file=sys.stderr)

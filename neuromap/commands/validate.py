@@ -2,7 +2,7 @@
 frames and compare them pairwise (``crossval.json`` + ``crossval.md``/``.html`` report)."""
 from __future__ import annotations
 
-from neuromap.commands._common import add_deadline_arg, add_roi_arg
+from neuromap.commands._common import add_andpool_arg, add_deadline_arg, add_roi_arg
 
 
 def add_parser(sub) -> None:
@@ -20,6 +20,7 @@ def add_parser(sub) -> None:
                    help="skip re-running the lava-fixed integer parameters on brian2-loihi")
     add_roi_arg(p)
     add_deadline_arg(p)
+    add_andpool_arg(p)
     p.set_defaults(func=run)
 
 
@@ -35,7 +36,7 @@ def run(args) -> int:
     backends = [b.strip() for b in args.backends.split(",") if b.strip()]
     result = validate_to_dir(args.recording, args.model, args.out, backends=backends, roi=args.roi,
                              brian2_target=args.brian2_target, loihi=not args.no_loihi_check, log=log,
-                             deadline_s=args.deadline)
+                             deadline_s=args.deadline, andpool=args.andpool)
     for line in summary_lines(result):
         log(line)
     log(f"wrote {args.out}/crossval.json and crossval.md")

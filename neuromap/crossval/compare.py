@@ -436,6 +436,11 @@ def add_to_report(report, result: dict, runs: Mapping[str, SnnRun], *, movements
              + ", ".join(f"`{k}`" for k in names) + "."]
     for k, why in result.get("missing", {}).items():
         lines.append(f"- `{k}` not compared: {why}")
+    for k, a in (result.get("andpool") or {}).items():
+        if a.get("ran_in") == "lava":
+            lines.append(f"- `{k}`: one Lava network from events to spikes, Andpool as {a['form']} "
+                         f"({a['lava_processes']} Lava processes); its I10 frames "
+                         + ("equal the host's" if a.get("i10_equal_host") else "DIFFER from the host's"))
     report.text("\n\n".join(lines[:1]) + ("\n\n" + "\n".join(lines[1:]) if len(lines) > 1 else ""))
     report.text("\n".join(f"- {s}" for s in summary_lines(result)))
     report.text(

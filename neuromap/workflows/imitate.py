@@ -17,24 +17,34 @@ from neuromap.task.student import simulate
 
 
 def imitate_to_dir(recording, model_dir, out_dir, *, backend: str = "numpy", roi=None,
-                   deadline_s: float | None = None) -> dict:
+                   deadline_s: float | None = None, andpool: str | None = None) -> dict:
     """Run the trained model in ``model_dir`` on ``recording`` and write the run directory
-    ``out_dir``; ``deadline_s`` bounds its Lava runs (nothing is written when it passes)."""
+    ``out_dir``; ``deadline_s`` bounds its Lava runs (nothing is written when it passes).
+    ``andpool`` (Lava backends): ``logic`` (default) or ``neurons`` runs the Andpool inside the Lava
+    network, which frames the events itself (:mod:`neuromap.snn.lava_pipeline`); ``host`` pools
+    with numpy first. ``summary["andpool"]`` says which ran."""
     from neuromap.lava_net.runner import command_deadline
 
     with command_deadline(deadline_s):
-        return _imitate(recording, model_dir, out_dir, backend=backend, roi=roi)
+        return _imitate(recording, model_dir, out_dir, backend=backend, roi=roi, andpool=andpool)
 
 
-def _imitate(recording, model_dir, out_dir, *, backend: str, roi) -> dict:
+def _imitate(recording, model_dir, out_dir, *, backend: str, roi, andpool) -> dict:
+    from neuromap.snn.lava_pipeline import andpool_summary, backend_for, check_andpool
+
     cfg, w = load_trained(model_dir)
-    be = get_backend(backend)
+    get_backend(backend)  # unknown name or missing package: before any work
+    if andpool is not None:
+        check_andpool(andpool)
+    if backend not in ("lava", "lava-fixed"):
+        backend_for(backend, None, None, cfg, andpool)  # raises if --andpool logic|neurons without Lava
     truth = load_truth(recording)
     pre = preprocess_path(recording, cfg, roi_from_arg(roi, recording, cfg.and_block))
     if pre.flat.shape[1] != w.shape[1]:
         from neuromap.errors import UserError
 
         raise UserError(f"region of interest {pre.roi} gives {pre.flat.shape[1]} inputs; the model has {w.shape[1]}")
+    be, form = backend_for(backend, recording, pre, cfg, andpool)
     run = be.run(pre.flat, w, cfg)
     student = simulate(run.spikes, cfg.dt, cycle_s=cfg.cpg_cycle, hip_amp=cfg.hip_amplitude,
                        lift_amp=cfg.lift_amplitude)
@@ -42,6 +52,7 @@ def _imitate(recording, model_dir, out_dir, *, backend: str, roi) -> dict:
                            student=student, latency_s=LATENCY_S,
                            gait_score=score(run.spikes, truth.movements, cfg.dt).to_dict() if truth is not None else None,
                            mapping=be.describe_mapping(cfg, w) if hasattr(be, "describe_mapping") else None)
+    summary["andpool"] = andpool_summary(be, form)
     with OutputDir(out_dir) as out:
         write_run_dir(out, run, cfg, pre, summary=summary, student=student)
         from neuromap.report.figures import gait_diagram

@@ -9,22 +9,26 @@ from typing import Callable
 
 
 def train_to_dir(recording, out_dir, *, roi=None, backend: str = "numpy", config="hexapod_gait",
-                 max_loops: int | None = None, progress: Callable | None = None, deadline_s: float | None = None):
+                 max_loops: int | None = None, progress: Callable | None = None, deadline_s: float | None = None,
+                 andpool: str | None = None):
     """Train on ``recording`` with the ``backend`` SNN and write the model directory ``out_dir``.
 
     ``progress(score)`` is called after every pass (a :class:`~neuromap.task.metrics.GaitScore`);
     the number of passes is at most ``max_loops`` (default: the model's ``max_loops``). Returns the
     :class:`~neuromap.task.training.TrainingResult`. ``deadline_s`` bounds its Lava runs
     (:func:`neuromap.lava_net.runner.command_deadline`; nothing is written when it passes).
+    ``andpool`` (Lava backends): ``logic`` (default) or ``neurons`` trains in one Lava network from
+    the events (Andpool and learning inside it, :mod:`neuromap.snn.lava_pipeline`); the learning
+    counters in ``summary.json`` are then the Lava run's. ``host`` pools with numpy first.
     """
     from neuromap.lava_net.runner import command_deadline
 
     with command_deadline(deadline_s):
         return _train(recording, out_dir, roi=roi, backend=backend, config=config, max_loops=max_loops,
-                      progress=progress)
+                      progress=progress, andpool=andpool)
 
 
-def _train(recording, out_dir, *, roi, backend, config, max_loops, progress):
+def _train(recording, out_dir, *, roi, backend, config, max_loops, progress, andpool):
     from neuromap.atomic import OutputDir
     from neuromap.config import load_model
     from neuromap.errors import UserError
@@ -33,21 +37,34 @@ def _train(recording, out_dir, *, roi, backend, config, max_loops, progress):
     from neuromap.preprocess import preprocess_path
     from neuromap.rundir import train_summary, training_record, write_model_dir
     from neuromap.snn import get_backend
+    from neuromap.snn.lava_pipeline import LavaPipeline, andpool_summary, backend_for, check_andpool
     from neuromap.task.training import train
 
     if max_loops is not None and max_loops < 1:
         raise UserError("--max-loops must be >= 1")
     cfg = load_model(config)
     be = get_backend(backend)
+    if andpool is not None:
+        check_andpool(andpool)
+    if backend not in ("lava", "lava-fixed"):
+        backend_for(backend, None, None, cfg, andpool)  # raises if --andpool logic|neurons without Lava
     truth = load_truth(recording)
     pre = preprocess_path(recording, cfg, roi_from_arg(roi, recording, cfg.and_block))
     cfg = cfg.replace(roi=pre.roi)
+    be, form = backend_for(backend, recording, pre, cfg, andpool)
     res = train(pre, cfg, be, movements=None if truth is None else truth.movements,
                 max_loops=max_loops or cfg.max_loops, progress=progress)
     cfg = cfg.replace(prior_means=tuple(float(v) for v in res.priors.means),
                       prior_widths=tuple(float(v) for v in res.priors.widths), prior_rotation=0.0)
     training = training_record(res, cfg, backend=backend, recording=recording, truth=truth)
     summary = train_summary(res, cfg, pre, backend=backend, truth=truth)
+    summary["andpool"] = andpool_summary(be, form)
+    summary["weight_updates_counted_by"] = "host (lit frames with a leg label, per pass)"
+    if isinstance(be, LavaPipeline):  # the learning counters the Lava run itself counted
+        n = be.info["weight_updates"]
+        summary.update(weight_updates=n, synapse_updates=n * cfg.n_inputs, weight_updates_host=res.weight_updates,
+                       weight_updates_counted_by=("lava: Alg1Dense's update counter" if backend == "lava" else
+                                                  "lava: LabelLIF's back-propagating spikes to LearningDense"))
     with OutputDir(out_dir) as out:
         write_model_dir(out, res, cfg, pre, training=training, summary=summary)
     return res

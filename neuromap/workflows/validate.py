@@ -16,11 +16,13 @@ from neuromap.snn.reference import SnnRun
 
 def validate_to_dir(recording, model_dir, out_dir, *, backends=None, roi=None, brian2_target: str | None = None,
                     loihi: bool = True, log: Callable[[str], None] | None = None,
-                    deadline_s: float | None = None) -> dict:
+                    deadline_s: float | None = None, andpool: str | None = None) -> dict:
     """``neuromap validate``: run ``backends`` (default all four) on the input frames of
     ``recording`` with the trained model in ``model_dir``, compare them pairwise (plus the Loihi
     check of the lava-fixed run when ``loihi``), write ``crossval.json`` and the report into
-    ``out_dir``. ``deadline_s`` bounds the Lava runs (:func:`neuromap.lava_net.runner.command_deadline`).
+    ``out_dir``. The Lava backends run the Andpool in Lava (``andpool`` logic, the default, or
+    neurons; their I10 must equal the host's) unless ``andpool="host"``; ``result["andpool"]``
+    says per backend where it ran. ``deadline_s`` bounds the Lava runs (:func:`neuromap.lava_net.runner.command_deadline`).
     A backend that is missing or fails makes the whole command fail
     (:class:`~neuromap.errors.ToolError`, exit code 3, one line per failed backend, after the other
     backends ran) and nothing is written to ``out_dir``."""
@@ -28,10 +30,10 @@ def validate_to_dir(recording, model_dir, out_dir, *, backends=None, roi=None, b
 
     with command_deadline(deadline_s):
         return _validate(recording, model_dir, out_dir, backends=backends, roi=roi, brian2_target=brian2_target,
-                         loihi=loihi, log=log)
+                         loihi=loihi, log=log, andpool=andpool)
 
 
-def _validate(recording, model_dir, out_dir, *, backends, roi, brian2_target, loihi, log) -> dict:
+def _validate(recording, model_dir, out_dir, *, backends, roi, brian2_target, loihi, log, andpool) -> dict:
     import time
 
     from neuromap.frames.roi import roi_from_arg
@@ -54,7 +56,13 @@ def _validate(recording, model_dir, out_dir, *, backends, roi, brian2_target, lo
     frames, pre = input_frames(recording, cfg, roi_from_arg(roi, recording, cfg.and_block))
     if frames.shape[1] != w.shape[1]:
         raise UserError(f"region of interest {pre.roi} gives {frames.shape[1]} inputs; the model has {w.shape[1]}")
+    from neuromap.snn.lava_pipeline import LAVA_BACKENDS, andpool_summary, backend_for, check_andpool
+
+    if andpool is not None:
+        check_andpool(andpool)
     runs, notes, timing = {}, {}, {}
+    pools = {}
+    rec_obj = None
     failures = []
     fixed_raw = None
     for name in dict.fromkeys(backends):
@@ -66,8 +74,16 @@ def _validate(recording, model_dir, out_dir, *, backends, roi, brian2_target, lo
             continue
         kw = {"target": brian2_target} if name == "brian2" and brian2_target else {}
         t0 = time.perf_counter()
+        form = "host"
         try:
+            if name in LAVA_BACKENDS and andpool != "host":
+                if rec_obj is None:
+                    from neuromap.events.io import read_recording
+
+                    rec_obj = read_recording(recording)
+                be, form = backend_for(name, rec_obj, pre, cfg, andpool)
             r = be.run(frames, w, cfg, **kw)
+            pools[name] = andpool_summary(be, form)
         except DeadlinePassed:
             raise
         except Exception as exc:  # noqa: BLE001 - run the others, then fail listing every failure
@@ -78,14 +94,16 @@ def _validate(recording, model_dir, out_dir, *, backends, roi, brian2_target, lo
         runs[name] = SnnRun(np.asarray(r.spikes, bool), np.asarray(r.v, np.float64), np.asarray(r.g, np.float64))
         if name == "lava-fixed":
             fixed_raw = r
-        log(f"{name}: {int(r.spikes.sum())} output spikes in {timing[name]:.2f} s")
+        where = (f", Andpool {form} in Lava ({pools[name]['lava_processes']} Lava processes)"
+                 if pools[name]["ran_in"] == "lava" else "")
+        log(f"{name}: {int(r.spikes.sum())} output spikes in {timing[name]:.2f} s{where}")
     if failures:
         raise ToolError(f"{len(failures)} backend(s) failed", lines=failures)
     movements = truth.movements if truth is not None else None
     result = compare(runs, cfg.dt, movements=movements, v_thresh=cfg.v_thresh,
                      refractory_steps=cfg.refractory_steps, notes=notes)
     result.update(recording=str(recording), model=str(model_dir), roi=list(pre.roi), n_inputs=int(frames.shape[1]),
-                  input_spikes=int(frames.sum()), run_s=timing,
+                  input_spikes=int(frames.sum()), run_s=timing, andpool=pools,
                   brian2_target=(brian2_target or "numpy") if "brian2" in runs else None)
     if loihi and fixed_raw is not None:
         try:
