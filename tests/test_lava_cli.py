@@ -67,20 +67,22 @@ def test_deadline_must_be_positive(demo_recordings, trained_model, tmp_path, cap
 
 def test_validate_failed_backend_exit_code(demo_recordings, trained_model, tmp_path, capsys, monkeypatch):
     """A backend that raises: the others still run, then exit 3 with one error line per failure."""
-    from neuromap.snn import lava_fixed, lava_float
+    from neuromap.snn import lava_fixed, lava_float, lava_pipeline
 
     def boom(*a, **k):
         raise RuntimeError("simulated crash")
 
-    monkeypatch.setattr(lava_float, "run", boom)
+    monkeypatch.setattr(lava_float, "run", boom)  # --andpool host
     monkeypatch.setattr(lava_fixed, "run", boom)
+    monkeypatch.setattr(lava_pipeline.LavaPipeline, "run", boom)  # Andpool in Lava (default)
     out = tmp_path / "cv"
-    rc = main(["validate", str(demo_recordings["tripod"]), "--model", str(trained_model), "--out", str(out),
-               "--backends", "numpy,lava,lava-fixed", "--no-loihi-check"])
-    err = _errors(capsys)
-    assert rc == 3 and not out.exists()
-    assert err == ["error: validate: backend lava failed: RuntimeError: simulated crash",
-                   "error: validate: backend lava-fixed failed: RuntimeError: simulated crash"]
+    for extra in ([], ["--andpool", "host"]):
+        rc = main(["validate", str(demo_recordings["tripod"]), "--model", str(trained_model), "--out", str(out),
+                   "--backends", "numpy,lava,lava-fixed", "--no-loihi-check"] + extra)
+        err = _errors(capsys)
+        assert rc == 3 and not out.exists()
+        assert err == ["error: validate: backend lava failed: RuntimeError: simulated crash",
+                       "error: validate: backend lava-fixed failed: RuntimeError: simulated crash"]
 
 
 @pytest.mark.parametrize("backend,andpool", [("lava", None), ("lava", "neurons"), ("lava-fixed", "logic")])
