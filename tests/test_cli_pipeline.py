@@ -92,6 +92,6 @@ def test_energy_report_command_end_to_end(trained_model, demo_recordings, tmp_pa
     html = (out / "energy_report.html").read_text()
     assert "data:image/png;base64," in html and "loihi1" in html        # self-contained, every profile
     claims = pd.read_csv(out / "tables" / "energy_claims.csv")
-    assert {"paper", "loihi1"} <= set(claims.profile) and claims.verdict.notna().all()
+    assert {"paper-unit-prices", "loihi1"} <= set(claims.profile) and claims.verdict.notna().all()
     assert_user_error(run_cli("report", tmp_path, "--out", tmp_path / "r2"), "without counters")
     assert not (tmp_path / "r2").exists()

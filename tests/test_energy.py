@@ -42,17 +42,33 @@ def _andpool_by_hand(c, v, a):
     return 870 * 2 * node + gate_toggles * 6 * node
 
 
+def _stages_by_hand(which="typical"):
+    """small_run's ingestion, Andpool leakage and I/O under loihi1 (cmos14nm figures): 537 events, 5 frames of
+    a 20x20 bitmap (400 bits), 4 blocks x 99 gates x 6 transistors leaking 0.2 s, 3 input + 4 output spikes."""
+    i = {"typical": 0, "low": 1, "high": 2}[which]
+    ev, clr, bl = (4.3, 1.0, 40)[i] * PJ, (0.067, 0.01, 0.31)[i] * PJ, (2.25e-10, 5e-12, 7.2e-9)[i]
+    al, io = (7.5e-11, 7e-12, 2.4e-9)[i], (100, 32, 320)[i] * PJ
+    ingestion = 537 * ev + 2000 * clr + 400 * 0.2 * bl
+    return ingestion, 4 * 99 * 6 * 0.2 * al, 7 * io
+
+
 def test_loihi1_total_by_hand(tmp_path):
     e = account(collect(small_run(tmp_path)), "loihi1")
     snn = 3 * 1.7 * PJ + 18 * 23.6 * PJ + 15 * 81 * PJ + 15 * 52 * PJ + 4 * 1.7 * PJ   # 2431.7 pJ
-    andpool = _andpool_by_hand(0.09e-15, 0.75, 0.5)                                       # 0.1548 pJ
+    ing, leak, io = _stages_by_hand()
+    andpool = _andpool_by_hand(0.5e-15, 0.75, 0.5) + leak
     assert snn == pytest.approx(2431.7 * PJ, abs=1e-18)
     assert abs(e.snn[0] - snn) < 1e-15 and abs(e.andpool[0] - andpool) < 1e-18
-    assert abs(e.total[0] - 2431.85476 * PJ) < 0.5 * PJ          # to the picojoule
-    assert abs(e.total[0] - (snn + andpool)) < 1e-18
-    # low / high: synaptic op 23.6 / 35.5 pJ, C 0.05 / 0.2 fF, V 0.7 / 0.8 V, activity 0 / 1
-    assert abs(e.total[1] - (snn + _andpool_by_hand(0.05e-15, 0.7, 0.0))) < 1e-18
-    assert abs(e.total[2] - (snn + 18 * (35.5 - 23.6) * PJ + _andpool_by_hand(0.2e-15, 0.8, 1.0))) < 1e-18
+    assert e.ingestion[0] == pytest.approx(ing, rel=1e-12) and e.io[0] == pytest.approx(io, rel=1e-12)
+    assert abs(e.total[0] - (snn + andpool + ing + io)) < 1e-18
+    # leakage of 2376 gates' transistors for 0.2 s dwarfs the switching (the review's point)
+    assert leak > 100 * _andpool_by_hand(0.5e-15, 0.75, 0.5)
+    # low / high: synaptic op 23.6 / 35.5 pJ, C 0.3 / 1 fF, V 0.7 / 0.8 V, activity 0 / 1, stage ranges
+    ing_l, leak_l, io_l = _stages_by_hand("low")
+    ing_h, leak_h, io_h = _stages_by_hand("high")
+    assert e.total[1] == pytest.approx(snn + _andpool_by_hand(0.3e-15, 0.7, 0.0) + ing_l + leak_l + io_l, rel=1e-12)
+    assert e.total[2] == pytest.approx(snn + 18 * (35.5 - 23.6) * PJ + _andpool_by_hand(1e-15, 0.8, 1.0)
+                                       + ing_h + leak_h + io_h, rel=1e-12)
     s = e.summary("movement")
     assert s["total_j"] == pytest.approx(e.total[0] / 3, rel=1e-12)
     assert e.summary("gait_cycle")["total_j"] == pytest.approx(e.total[0] / 0.5, rel=1e-12)
@@ -60,8 +76,27 @@ def test_loihi1_total_by_hand(tmp_path):
     assert "static_j" not in e.summary("run")
 
 
+def test_power_scenarios_by_hand(tmp_path):
+    c = collect(small_run(tmp_path))
+    on = account(c, "loihi1", include_static=True)
+    assert on.static_j[0] == pytest.approx(0.1 * 0.2)                       # 0.1 W x 5 frames x 40 ms
+    cores = account(c, "loihi1", include_static=True, power="cores")
+    assert cores.static_j[0] == pytest.approx(1 * 0.78e-3 * 0.2)            # one core's share
+    gated = account(c, "loihi1", include_static=True, power="gated")
+    assert gated.static_j[0] == pytest.approx(0.1 * 5 * 1e-6)               # busy 1 us per frame
+    # gating also cuts the Andpool logic's leakage to its busy time; the bitmap holds the frame
+    assert gated.andpool[0] < on.andpool[0] and gated.ingestion[0] == pytest.approx(on.ingestion[0])
+    tn = account(c, "truenorth", include_static=True)
+    assert tn.static_j == (0.0, 0.0, 0.0) and tn.static.energy_j == pytest.approx(0.065 * 0.2)
+    assert any("inside" in n for n in tn.notes)
+    with pytest.raises(UserError, match="unknown power scenario"):
+        account(c, "loihi1", power="sometimes")
+    with pytest.raises(UserError, match="needs \\[timing\\]"):
+        account(c, "paper-unit-prices", power="gated", include_static=True)
+
+
 def test_paper_total_by_hand(tmp_path):
-    e = account(collect(small_run(tmp_path)), "paper")
+    e = account(collect(small_run(tmp_path)), "paper-unit-prices")
     assert abs(e.snn[0] - 3 * 1.7e-9) < 1e-18                     # 1.7 nJ per input spike
     assert abs(e.andpool[0] - 5 * 2.5e-9) < 1e-18                 # 2-3 nJ per Andpool application (frame)
     assert abs(e.total[0] - 17.6e-9) < 0.5 * PJ
@@ -97,7 +132,7 @@ def test_every_shipped_profile_loads_with_sources():
         if p.static is not None:
             assert p.static.include is False          # static power is off by default
     assert load_profile("loihi1").andpool_logic.profile == "cmos14nm"
-    assert load_profile("paper").andpool_logic is None
+    assert load_profile("paper-unit-prices").andpool_logic is None
 
 
 # ---- profile validation ----------------------------------------------------------------------
@@ -148,16 +183,24 @@ def test_user_profile_path_and_andpool_as_neurons(tmp_path):
 # ---- claims and report tables -----------------------------------------------------------------
 def test_judge_claims(tmp_path):
     df = judge_claims(small_run(tmp_path))
-    assert {"claim", "profile", "value_j", "value_low_j", "value_high_j", "verdict", "reason"} <= set(df.columns)
-    row = df[(df.profile == "paper") & df.claim.str.startswith("SNN")].iloc[0]
-    assert row.value_j == pytest.approx(1.7e-9) and row.verdict.startswith("does not hold")  # 1 spike / movement
-    assert "1.7 pJ" in row.reason
-    lo = df[(df.profile == "loihi1") & df.claim.str.startswith("SNN")].iloc[0]
+    assert {"claim", "scenario", "profile", "value_j", "value_low_j", "value_high_j", "factor", "verdict",
+            "reason"} <= set(df.columns)
+    run = df[df.scenario == "this-run"]
+    row = run[(run.profile == "paper-unit-prices") & run.claim.str.startswith("SNN")].iloc[0]
+    assert row.value_j == pytest.approx(1.7e-9) and row.verdict == "holds"       # 1 spike / movement x 1.7 nJ
+    assert "1.7 pJ" in row.reason and row.factor == 1.0
+    lo = run[(run.profile == "loihi1") & run.claim.str.startswith("SNN")].iloc[0]
     assert lo.value_j == pytest.approx(2431.7 * PJ / 3) and "neuron updates" in lo.reason
-    ap = df[(df.profile == "cmos14nm") & df.claim.str.startswith("Andpool")].iloc[0]
+    assert lo.verdict.startswith("does not hold") and lo.factor == pytest.approx(1.7e-9 / (2431.7 * PJ / 3))
+    ap = run[(run.profile == "cmos14nm") & run.claim.str.startswith("Andpool")].iloc[0]
     assert ap.verdict.startswith("does not hold") and ap.value_high_j < 2e-9
-    st = df[(df.profile == "loihi1") & df.claim.str.contains("static")].iloc[0]
-    assert st.verdict.startswith("does not hold")
+    st = run[(run.profile == "loihi1") & run.claim.str.contains("always on")].iloc[0]
+    assert st.verdict.startswith("does not hold") and st.factor == pytest.approx(st.value_j / 1e-6)
+    # the paper's arithmetic: 2 spikes x 1.7 nJ + one 2.5 nJ Andpool per movement = 5.9 nJ (range 3.7-8.1)
+    pa = df[(df.scenario == "paper-activity") & (df.profile == "paper-unit-prices")].set_index("claim")
+    assert pa.loc["≈ 10 nJ per leg movement (SNN + Andpool)", "value_j"] == pytest.approx(5.9e-9)
+    assert pa.loc["≈ 10 nJ per leg movement (SNN + Andpool)", "value_low_j"] == pytest.approx(3.7e-9)
+    assert pa.loc["≈ 10 nJ per leg movement (SNN + Andpool)", "value_high_j"] == pytest.approx(8.1e-9)
     # no Andpool row for a profile that borrows cmos14nm's; no SNN rows for cmos14nm
     assert not ((df.profile == "loihi1") & df.claim.str.startswith("Andpool")).any()
     assert set(df[df.profile == "cmos14nm"].claim) == {df.claim[df.claim.str.startswith("Andpool")].iloc[0]}
@@ -168,7 +211,7 @@ def test_report_tables_and_figures(tmp_path):
     t = energy_report_tables(*runs)
     assert set(t) == {"totals", "breakdown", "claims", "andpool_range", "vs_noise"}
     assert list(t["totals"].profile) == list(SHIPPED)
-    assert t["totals"].set_index("profile").loc["loihi1", "total_j"] == pytest.approx(2431.85476 * PJ, abs=1e-15)
+    assert t["totals"].set_index("profile").loc["loihi1", "snn_j"] == pytest.approx(2431.7 * PJ, abs=1e-15)
     bd = breakdown_table(runs[0])
     assert {"profile", "component", "group", "energy_j", "energy_j_low", "energy_j_high", "per_movement_j", "source"} <= set(bd.columns)
     ar = andpool_range_table(runs[0])
@@ -179,7 +222,7 @@ def test_report_tables_and_figures(tmp_path):
         out = tmp_path / f"{f.__name__}.png"
         f(*args, path=out)
         assert out.stat().st_size > 5000
-    assert profile_totals_table(runs[0], ["paper"], include_static=True).includes_static.iloc[0]
+    assert profile_totals_table(runs[0], ["paper-unit-prices"], include_static=True).includes_static.iloc[0]
 
 
 # ---- command line ----------------------------------------------------------------------------
@@ -193,7 +236,7 @@ def test_cli_writes_energy_files(tmp_path, capsys):
     out = tmp_path / "energy"
     assert main(["energy", str(run), "--profile", "loihi1", "--out", str(out)]) == 0
     doc = json.loads((out / "energy.json").read_text())
-    assert doc["total_j"] == pytest.approx(2431.85476 * PJ, abs=1e-15) and doc["includes_static"] is False
+    assert doc["snn_j"] == pytest.approx(2431.7 * PJ, abs=1e-15) and doc["includes_static"] is False
     assert {"snn_j", "snn_j_low", "snn_j_high", "andpool_j", "andpool_j_low", "andpool_j_high"} <= set(doc)
     assert "static_j" not in doc and doc["per_movement"]["total_j"] == pytest.approx(doc["total_j"] / 3)
     assert set(doc["phases"]) == {"test", "train"} and doc["phases"]["train"]["phase"] == "train"
@@ -202,9 +245,9 @@ def test_cli_writes_energy_files(tmp_path, capsys):
     assert len(pd.read_csv(out / "energy_frames.csv")) == 5
     md = (out / "energy.md").read_text()
     assert "not** counted" in md and "## train phase" in md
-    assert main(["energy", str(run), "--profile", "paper", "--out", str(out), "--static"]) == 0
+    assert main(["energy", str(run), "--profile", "paper-unit-prices", "--out", str(out), "--static"]) == 0
     doc = json.loads((out / "energy.json").read_text())
-    assert doc["profile"] == "paper" and doc["includes_static"] is True and doc["static_j"] == 0.0
+    assert doc["profile"] == "paper-unit-prices" and doc["includes_static"] is True and doc["static_j"] == 0.0
     assert main(["energy", str(run), "--profile", "loihi1", "--out", str(out), "--static"]) == 0
     doc = json.loads((out / "energy.json").read_text())
     assert doc["static_j"] == pytest.approx(0.02) and "INCLUDES STATIC POWER" in (out / "energy.md").read_text()

@@ -104,7 +104,22 @@ class Line:
                 "energy_j_high": self.energy_high_j, "source": self.source}
 
 
-def derived_counts(c: Counters, profile: Profile) -> dict:
+#: Power scenarios: what runs between frames (see :func:`static_line`).
+POWER_MODES = ("always-on", "cores", "gated")
+
+
+def on_time(c: Counters, profile: Profile, power: str = "always-on") -> float:
+    """Seconds per frame the chip's logic is powered: the frame (always-on, cores) or its busy time (gated)."""
+    if power not in POWER_MODES:
+        raise UserError(f"unknown power scenario {power!r} (known: {', '.join(POWER_MODES)})")
+    if power != "gated":
+        return c.dt
+    if profile.timing is None:
+        raise UserError(f"{profile.path}: the power-gated scenario needs [timing] step_time (the chip's busy time per frame)")
+    return profile.timing.step_time.typical
+
+
+def derived_counts(c: Counters, profile: Profile, power: str = "always-on") -> dict:
     """Per-frame (typical, low, high) arrays of every counter a profile may price."""
     out = {}
     for k, arr in c.per_frame.items():
@@ -120,6 +135,27 @@ def derived_counts(c: Counters, profile: Profile) -> dict:
         i0 = c.per_frame["i0_lit"].astype(np.float64)
         i10 = c.per_frame["input_spikes"].astype(np.float64)
         out["andpool_gate_toggles"] = tuple(lg.gate_toggles(i0, i10, c.block_inputs, w) for w in ("typical", "low", "high"))
+        tr = c.n_blocks * lg.gates(c.block_inputs) * lg.transistors_per_gate
+        if power == "gated":
+            st = profile.timing.step_time if profile.timing is not None else None
+            if st is None:
+                raise UserError(f"{profile.path}: the power-gated scenario needs [timing] step_time")
+            ts = tuple(np.full(c.n_frames, tr * st.pick(w)) for w in ("typical", "low", "high"))
+        else:
+            ts = (np.full(c.n_frames, tr * c.dt),) * 3
+        out["andpool_transistor_seconds"] = ts
+    pixels = float(c.n_blocks * c.block_inputs)
+    out["bitmap_bits"] = (np.full(c.n_frames, pixels),) * 3
+    out["bitmap_bit_seconds"] = (np.full(c.n_frames, pixels * c.dt),) * 3   # it holds the frame being accumulated
+    ticks = 1.0 if m.timestep_s is None else c.dt / m.timestep_s
+    out["neuron_ticks"] = (np.full(c.n_frames, c.n_neurons * ticks),) * 3
+    if m.axons_per_core is not None:
+        parts = -(-c.n_inputs // m.axons_per_core)
+        i10 = c.per_frame["input_spikes"].astype(np.float64)
+        me = c.n_neurons * np.minimum(i10, parts) if parts > 1 else np.zeros(c.n_frames)
+        out["merge_events"] = (me,) * 3
+    else:
+        out["merge_events"] = (np.zeros(c.n_frames),) * 3
     return out
 
 
@@ -168,6 +204,14 @@ class Energy:
         return self.group("andpool")
 
     @property
+    def ingestion(self):
+        return self.group("ingestion")
+
+    @property
+    def io(self):
+        return self.group("io")
+
+    @property
     def static_j(self):
         if not (self.include_static and self.static is not None):
             return (0.0, 0.0, 0.0)
@@ -176,7 +220,8 @@ class Energy:
 
     @property
     def total(self):
-        return tuple(a + b + s for a, b, s in zip(self.snn, self.andpool, self.static_j))
+        parts = [self.group(g) for g in GROUPS] + [self.static_j]
+        return tuple(sum(p[i] for p in parts) for i in range(3))
 
     def scope_divisors(self) -> dict:
         return scope_divisors(self.counters)
@@ -187,7 +232,7 @@ class Energy:
         if div is None:
             return None
         d = {}
-        items = [("total", self.total), ("snn", self.snn), ("andpool", self.andpool)]
+        items = [("total", self.total)] + [(g, self.group(g)) for g in GROUPS]
         if self.include_static:
             items.append(("static", self.static_j))
         for k, (t, lo, hi) in items:
@@ -240,12 +285,56 @@ class Energy:
         return d
 
 
-def account(counters: Counters, profile: Profile | str, *, include_static: bool | None = None) -> Energy:
-    """Price ``counters`` with ``profile`` (see the module docstring for the equations)."""
+def static_line(c: Counters, profile: Profile, power: str = "always-on") -> Line | None:
+    r"""Static power over the run: :math:`P_{chip} T` (always-on), :math:`P_{core}\,\text{cores}\,T`
+    (``cores``: unused cores power-gated), :math:`P_{chip}\,t_{busy}\,n_{frames}` (``gated``: the chip
+    off between frames, on for its busy time per frame)."""
+    st = profile.static
+    if st is None:
+        return None
+    if power not in POWER_MODES:
+        raise UserError(f"unknown power scenario {power!r} (known: {', '.join(POWER_MODES)})")
+    if power == "cores":
+        if st.per_core is None:
+            raise UserError(f"{profile.path}: the 'cores' power scenario needs static.per_core")
+        k = float(profile.mapping.cores)
+        secs = c.duration_s
+        lo, typ, hi = (k * st.per_core.pick(w) for w in ("low", "typical", "high"))
+        src = f"{k:g} cores x static.per_core (W) x run time: {st.per_core.source}"
+        return Line("static", "static", "seconds", secs, secs, secs, typ, lo, hi, src, np.full(c.n_frames, typ * c.dt))
+    p = st.power
+    if power == "gated":
+        if profile.timing is None:
+            raise UserError(f"{profile.path}: the power-gated scenario needs [timing] step_time")
+        t = profile.timing.step_time
+        n, nl, nh = (c.n_frames * t.pick(w) for w in ("typical", "low", "high"))
+        src = f"chip power x busy time per frame ({t.source}) x frames: {p.source}"
+        return Line("static", "static", "seconds", n, nl, nh, p.typical, p.low, p.high, src,
+                    np.full(c.n_frames, p.typical * t.typical))
+    secs = c.duration_s
+    return Line("static", "static", "seconds", secs, secs, secs, p.typical, p.low, p.high,
+                f"static power (W) x run time: {p.source}", np.full(c.n_frames, p.typical * c.dt))
+
+
+def check_stages(profile: Profile, stages) -> None:
+    """UserError unless ``profile`` prices every stage in ``stages`` (names of :data:`GROUPS`)."""
+    for g in stages:
+        if g not in GROUPS:
+            raise UserError(f"unknown stage {g!r} (known: {', '.join(GROUPS)})")
+        if g not in profile.groups:
+            raise UserError(f"{profile.path}: profile {profile.name!r} lacks the {g!r} stage this run needs "
+                            f"(it prices: {', '.join(profile.groups) or 'nothing'})")
+
+
+def account(counters: Counters, profile: Profile | str, *, include_static: bool | None = None,
+            power: str = "always-on") -> Energy:
+    """Price ``counters`` with ``profile`` (see the module docstring for the equations); ``power``: the
+    static-power scenario (:data:`POWER_MODES`)."""
     if not isinstance(profile, Profile):
         profile = load_profile(profile)
     c = counters
-    counts = derived_counts(c, profile)
+    on_time(c, profile, power)      # validates the scenario (and that a gated one has [timing])
+    counts = derived_counts(c, profile, power)
     comps = list(profile.components)
     if profile.andpool_logic is not None:
         comps += _logic_components(profile.andpool_logic)
@@ -264,13 +353,14 @@ def account(counters: Counters, profile: Profile | str, *, include_static: bool 
         lines.append(Line(comp.name, comp.group, comp.counter, n, nl, nh, comp.energy.typical, comp.energy.low,
                           comp.energy.high, comp.energy.source, pf))
     inc = (profile.static.include if profile.static is not None else False) if include_static is None else bool(include_static)
-    static = None
     notes = []
-    if profile.static is not None:
-        p = profile.static.power
-        secs = c.duration_s
-        static = Line("static", "static", "seconds", secs, secs, secs, p.typical, p.low, p.high,
-                      f"static power (W) x run time: {p.source}", np.full(c.n_frames, p.typical * c.dt))
+    static = static_line(c, profile, power)
+    if static is not None and profile.static.inside_unit_energies and inc:
+        inc = False
+        notes.append(f"static power is inside {profile.name}'s per-event energies: shown, not added "
+                     f"({static.energy_j:.3g} J over the run at {static.unit_j:g} W)")
+    if static is not None:
+        pass
     elif inc:
         notes.append(f"profile {profile.name} gives no static power: static_j = 0")
     if not inc:

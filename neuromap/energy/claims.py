@@ -8,20 +8,54 @@ from neuromap.energy.units import fmt_j as _fmt_j
 from neuromap.errors import UserError
 
 # ---- the paper's claims, judged --------------------------------------------------------------
-#: The paper's claims (Sec. IV): name, scope, group, (low, high) in J and how the range was set.
+#: The paper's claims (Sec. IV): name, scope, what is summed, (low, high) in J, and where the range comes
+#: from. The tolerance of an "≈" claim is the range the paper's own arithmetic spans (1-3 input spikes x
+#: 1.7 nJ; 2-3 nJ per Andpool), up to the figure it rounded to -- not a factor chosen here.
+#: What is summed: "snn", "andpool_switching" (the Andpool's dynamic terms, no leakage: the paper's
+#: 'Boolean computing'), "snn+andpool_switching", "stages" (every stage of the system, leakage
+#: included, no chip static power), "stages+static" (plus chip static power, always-on) and
+#: "stages+static-gated" (the chip power-gated between frames).
 CLAIMS = (
-    ("SNN ≈ 5 nJ per leg movement", "movement", "snn", (5e-9 / 1.5, 5e-9 * 1.5),
-     "'The input fires 1~3 spikes during the movement of a single leg ... around 5nJ' (≈: within x1.5)"),
-    ("Andpool 2–3 nJ per application (one 600x600 frame)", "frame", "andpool", (2e-9, 3e-9),
+    ("SNN ≈ 5 nJ per leg movement", "movement", "snn", (1.7e-9, 5.1e-9),
+     "'The input fires 1~3 spikes during the movement of a single leg ... around 5nJ': 1-3 x 1.7 nJ = 1.7-5.1 nJ"),
+    ("Andpool 2–3 nJ per application", "application", "andpool_switching", (2e-9, 3e-9),
      "'The Boolean computing of the Andpool filter costs approximately 2~3 nJ'"),
-    ("≈ 10 nJ per leg movement (SNN + Andpool)", "movement", "total", (10e-9 / 1.5, 10e-9 * 1.5),
-     "'the total computational energy consumption of processing one leg is 10nJ' (≈: within x1.5)"),
-    ("sub-µJ system per leg movement (dynamic)", "movement", "total", (0.0, 1e-6),
+    ("≈ 10 nJ per leg movement (SNN + Andpool)", "movement", "snn+andpool_switching", (3.7e-9, 10e-9),
+     "'the total computational energy consumption of processing one leg is 10nJ': its own parts give "
+     "1.7-5.1 nJ + 2-3 nJ = 3.7-8.1 nJ, rounded up to 10 nJ"),
+    ("sub-µJ system per leg movement (every stage, no chip static power)", "movement", "stages", (0.0, 1e-6),
      "'a conservative estimation of the system energy cost is at the sub-µJ level'"),
-    ("sub-µJ system per leg movement (with static power)", "movement", "total+static", (0.0, 1e-6),
+    ("sub-µJ system per leg movement (with chip static power, always on)", "movement", "stages+static", (0.0, 1e-6),
      "same claim, counting the chip's static power over the movement's duration"),
+    ("sub-µJ system per leg movement (chip power-gated between frames)", "movement", "stages+static-gated", (0.0, 1e-6),
+     "same claim, the chip's static power only for its busy time per frame"),
 )
 
+
+def factor_text(v: float, lo: float, hi: float) -> tuple[float, str]:
+    """(factor, words): how far ``v`` lies outside [lo, hi] (1.0 inside), computed, not rounded by hand."""
+    if v > hi:
+        f = v / hi if hi > 0 else float("inf")
+        return f, f"{f:.3g}x above"
+    if v < lo:
+        f = lo / v if v > 0 else float("inf")
+        return f, f"{f:.3g}x below"
+    return 1.0, "within"
+
+
+def _sum(e: Energy, what: str) -> tuple[float, float, float]:
+    def lines(pred):
+        ls = [ln for ln in e.lines if pred(ln)]
+        return (sum(ln.energy_j for ln in ls), sum(ln.energy_low_j for ln in ls), sum(ln.energy_high_j for ln in ls))
+
+    sw = lines(lambda ln: ln.group == "andpool" and not ln.counter.endswith("_seconds"))
+    if what == "snn":
+        return e.snn
+    if what == "andpool_switching":
+        return sw
+    if what == "snn+andpool_switching":
+        return tuple(a + b for a, b in zip(e.snn, sw))
+    return e.total
 
 
 def _reason(e: Energy, group: str, scope_div: float) -> str:
@@ -39,13 +73,13 @@ def _profile_note(e: Energy, claim_group: str, scope: str) -> str:
     c = e.counters
     spm = c.total("input_spikes") / c.movements if c.movements else float("nan")
     fpm = c.n_frames / c.movements if c.movements else float("nan")
-    if p == "paper":
+    if p == "paper-unit-prices":
         if claim_group == "snn":
             return (f"reproduces the paper's arithmetic ({spm:.3g} input spikes x 1.7 nJ), but no Loihi figure is "
                     "1.7 nJ per spike: Davies et al. 2018 Table 2 gives 1.7 pJ for a within-tile spike")
         if claim_group in ("total", "total+static"):
-            return (f"the paper's 2-3 nJ Andpool runs on every 40 ms frame ({fpm:.3g} frames per movement); its "
-                    "≈10 nJ per leg holds only if the Andpool ran once per leg movement")
+            return (f"{c.total('andpool_applications') / c.movements:.3g} Andpool applications per movement "
+                    f"(this run: one per 40 ms frame, {fpm:.3g} frames per movement; the paper's arithmetic: one)")
         return "the paper's literal figure"
     if claim_group == "snn" and e.lines:
         nu = sum(l.energy_j for l in e.lines if l.counter.startswith("neuron_updates"))
@@ -68,16 +102,26 @@ def _profile_note(e: Energy, claim_group: str, scope: str) -> str:
     return ""
 
 
-def judge_claims(run_dir, profiles=SNN_PROFILES + ("cmos14nm",), *, counters: Counters | None = None):
-    """The paper's energy claims beside what each profile gives for the same run (a DataFrame).
+def _applications(e: Energy) -> float:
+    c = e.counters
+    per_app = any(ln.counter == "andpool_applications" for ln in e.lines if ln.group == "andpool")
+    return float(c.total("andpool_applications") if per_app else c.n_frames)
 
-    Columns: claim, scope, claimed_low_j, claimed_high_j, claim_source, profile, value_j, value_low_j,
-    value_high_j, ratio (value / claim midpoint), verdict, reason. A claim *holds* when the profile's
-    [low, high] overlaps the claimed range, *does not hold* when it lies entirely outside.
+
+def judge_claims(run_dir, profiles=SNN_PROFILES + ("cmos14nm",), *, counters: Counters | None = None,
+                 scenarios=("this-run", "paper-activity")):
+    """The paper's energy claims beside what each profile gives, under each activity scenario (a DataFrame).
+
+    Columns: claim, scenario, scope, claimed_low_j, claimed_high_j, claim_source, profile, value_j,
+    value_low_j, value_high_j, factor (how far the typical value lies outside the claimed range, 1
+    inside), verdict, reason. A claim *holds* when the typical value lies in the claimed range, *holds
+    within the band only* when only the profile's [low, high] band overlaps it, *does not hold* when the
+    band lies entirely outside (the verdict says by which computed factor).
     """
     import pandas as pd
 
     from neuromap.energy.counters import collect
+    from neuromap.energy.scenarios import scenario_energy
 
     c = counters if counters is not None else collect(run_dir)
     if not c.movements:
@@ -85,35 +129,50 @@ def judge_claims(run_dir, profiles=SNN_PROFILES + ("cmos14nm",), *, counters: Co
     rows = []
     for p in profiles:
         prof = p if isinstance(p, Profile) else load_profile(p)
-        e_dyn = account(c, prof, include_static=False)
-        e_st = account(c, prof, include_static=True)
-        for claim, scope, group, (lo, hi), src in CLAIMS:
-            if group != "andpool" and not prof.has_snn:
-                continue
-            if group == "andpool" and (e_dyn.andpool[2] == 0 or (prof.andpool_logic is not None
-                                                                  and prof.andpool_logic.profile != prof.name)):
-                continue  # no Andpool, or the Andpool of another profile (judged on that profile's row)
-            if group == "total+static" and prof.static is None:
-                continue
-            e = e_st if group == "total+static" else e_dyn
-            div = e.scope_divisors()[scope]
-            key = {"snn": "snn", "andpool": "andpool", "total": "total", "total+static": "total"}[group]
-            s = e.summary(scope)
-            v, vl, vh = s[f"{key}_j"], s[f"{key}_j_low"], s[f"{key}_j_high"]
-            if vh < lo:
-                verdict = f"does not hold ({_fmt_j(vh)} at most, below the claim)"
-            elif vl > hi:
-                verdict = f"does not hold ({vl / hi:.3g}x above the claim at least)"
-            else:
-                verdict = "holds" if lo <= v <= hi else "holds within the range only"
-            note = _profile_note(e, group, scope)
-            reason = "; ".join(x for x in (_reason(e, "total" if group.startswith("total") else group, div), note) if x)
-            if group == "total+static":
-                reason = f"static {_fmt_j(e.static_j[0] / div)} of {_fmt_j(v)}; " + reason
-            mid = (lo + hi) / 2 if lo > 0 else hi
-            rows.append({"claim": claim, "scope": scope, "claimed_low_j": lo, "claimed_high_j": hi, "claim_source": src,
-                         "profile": prof.name, "value_j": v, "value_low_j": vl, "value_high_j": vh,
-                         "ratio": v / mid if mid else float("nan"), "verdict": verdict, "reason": reason})
+        for scen in scenarios:
+            for claim, scope, what, (lo, hi), src in CLAIMS:
+                if what != "andpool_switching" and not prof.has_snn:
+                    continue
+                if what == "andpool_switching" and prof.andpool_logic is not None and prof.andpool_logic.profile != prof.name:
+                    continue  # the Andpool of another profile (judged on that profile's row)
+                if what.startswith("stages+static") and prof.static is None:
+                    continue
+                if what == "stages+static-gated" and prof.timing is None:
+                    continue
+                power = "gated" if what.endswith("gated") else "always-on"
+                e, bands = scenario_energy(c, prof, scen, include_static=what.startswith("stages+static"), power=power)
+                if what.startswith("stages"):
+                    v, vl, vh = bands["total"]
+                else:
+                    v, vl, vh = _sum(e, what)
+                    _, vl2, _ = _sum(scenario_energy_low(c, prof, scen, "low", power), what)
+                    _, _, vh2 = _sum(scenario_energy_low(c, prof, scen, "high", power), what)
+                    vl, vh = min(vl, vl2), max(vh, vh2)
+                div = float(c.movements) if scope == "movement" else _applications(e)
+                if what == "andpool_switching" and v == 0 and vh == 0:
+                    continue
+                v, vl, vh = v / div, vl / div, vh / div
+                lo_, hi_ = lo * (1 - 1e-9), hi * (1 + 1e-9)      # floating-point sums at a bound
+                f, words = factor_text(v, lo_, hi_)
+                if vh < lo_:
+                    verdict = f"does not hold ({words}; {_fmt_j(vh)} at most)"
+                elif vl > hi_:
+                    verdict = f"does not hold ({words}; {vl / hi:.3g}x above at least)"
+                else:
+                    verdict = "holds" if lo_ <= v <= hi_ else f"holds within the band only (typical {words})"
+                group = {"snn": "snn", "andpool_switching": "andpool"}.get(what, "total")
+                note = _profile_note(e, group if not what.startswith("stages+static") else "total+static", scope)
+                reason = "; ".join(x for x in (_reason(e, group, div), note) if x)
+                if what.startswith("stages+static"):
+                    reason = f"static {_fmt_j(e.static_j[0] / div)} of {_fmt_j(v)}; " + reason
+                rows.append({"claim": claim, "scenario": scen, "scope": scope, "claimed_low_j": lo, "claimed_high_j": hi,
+                             "claim_source": src, "profile": prof.name, "value_j": v, "value_low_j": vl,
+                             "value_high_j": vh, "factor": f, "verdict": verdict, "reason": reason})
     return pd.DataFrame(rows)
 
 
+def scenario_energy_low(c, prof, scen, which, power):
+    """The Energy of ``prof`` on the ``which`` (low / high) activity of scenario ``scen``."""
+    from neuromap.energy.scenarios import scenario_counters
+
+    return account(scenario_counters(c, scen, which), prof, include_static=False, power=power)

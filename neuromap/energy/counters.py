@@ -10,6 +10,8 @@ logic parameters turn these into priced quantities in :mod:`neuromap.energy.acco
 Activity model (per 40 ms frame k; N inputs, n neurons, B Andpool blocks of b x b pixels):
 
 * ``frames``              = 1
+* ``andpool_applications`` = 1 (the Andpool runs on every frame; the paper's arithmetic runs it once per
+  leg movement: :mod:`neuromap.energy.scenarios`)
 * ``events``              = DVS events inside the region of interest
 * ``i0_lit``              = :math:`L_0[k]`, lit pixels of the cropped binary frame I0
 * ``andpool_block_evals`` = B (every block's b*b-input AND is evaluated every frame)
@@ -21,6 +23,9 @@ Activity model (per 40 ms frame k; N inputs, n neurons, B Andpool blocks of b x 
 * ``input_spikes``        = :math:`L_{10}[k]`, lit I10 pixels = the SNN's input spikes
 * ``synaptic_ops``        = :math:`n\,L_{10}[k]` (dense fan-out: every input reaches all n neurons,
   zero weights included, as a dense synapse memory processes them)
+* ``synaptic_ops_nonzero`` = :math:`\sum_i s_i[k]\,|\{j: m_{ji} > 0\}|`: only the synapses with a
+  non-zero (quantized) weight, what a binary crossbar (TrueNorth) turns into events; = ``synaptic_ops``
+  when the run's model is not found
 * ``neuron_updates_active`` = :math:`\sum_j [L_{10}[k] > 0 \lor v_j[k-1] \ne 0]` with v the Loihi
   fixed-point state of the run's model (:mod:`neuromap.energy.activity`; SANA-FE's rule, measured);
   when the run's model is not found, :math:`\sum_j [L_{10}[k] > 0 \lor \mathrm{spike}_j[k]]` (an
@@ -47,8 +52,8 @@ import numpy as np
 from neuromap.rundir import model_dir_of, read_run_dir
 
 #: Per-frame counters, in the order they are reported.
-FRAME_COUNTERS = ("frames", "events", "i0_lit", "andpool_block_evals", "andpool_input_toggles",
-                  "andpool_synaptic_ops", "andpool_neuron_updates", "input_spikes", "synaptic_ops",
+FRAME_COUNTERS = ("frames", "andpool_applications", "events", "i0_lit", "andpool_block_evals", "andpool_input_toggles",
+                  "andpool_synaptic_ops", "andpool_neuron_updates", "input_spikes", "synaptic_ops", "synaptic_ops_nonzero",
                   "neuron_updates_active", "neuron_updates_inactive", "neuron_updates", "output_spikes")
 #: Run-level counters (no per-frame breakdown).
 RUN_COUNTERS = ("synapse_updates", "weight_updates")
@@ -121,6 +126,7 @@ def collect(run_dir: str | Path) -> Counters:
     has_input = i10 > 0
     active = np.where(has_input, n_neurons, n_out).astype(np.int64)
     meta["active_updates"] = "input or spike in the step (no Loihi state: the run's model was not used)"
+    nonzero = None
     if r.phase == "test" and r.input_spikes_file is not None:
         from neuromap.energy.activity import active_updates, fixed_point_run, model_of
         from neuromap.errors import UserError
@@ -136,12 +142,17 @@ def collect(run_dir: str | Path) -> Counters:
             meta["active_updates"] += f"; {exc}"
         else:
             active = active_updates(inp, fx.v)
+            nonzero = (inp.astype(np.int64) @ (fx.mantissas > 0).sum(axis=0).astype(np.int64)).astype(np.int64)
             meta["active_updates"] = (f"Loihi fixed-point state of model {mdir}: input in the step or v != 0 "
                                       "entering it (neuromap.energy.activity)")
             meta["fixed_point"] = fx
+    if nonzero is None:
+        nonzero = n_neurons * i10
+        meta["synaptic_ops_nonzero"] = "weights unknown: every synapse counted"
     ones = np.ones(n_frames, dtype=np.int64)
     pf = {
         "frames": ones,
+        "andpool_applications": ones.copy(),
         "events": ev,
         "i0_lit": i0,
         "andpool_block_evals": ones * n_blocks,
@@ -150,6 +161,7 @@ def collect(run_dir: str | Path) -> Counters:
         "andpool_neuron_updates": ones * n_blocks,
         "input_spikes": i10,
         "synaptic_ops": n_neurons * i10,
+        "synaptic_ops_nonzero": nonzero,
         "neuron_updates_active": active,
         "neuron_updates_inactive": n_neurons - active,
         "neuron_updates": ones * n_neurons,

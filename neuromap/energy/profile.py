@@ -20,19 +20,26 @@ from neuromap.energy.counters import FRAME_COUNTERS, RUN_COUNTERS
 from neuromap.errors import UserError
 
 #: Shipped profiles, in report order.
-SHIPPED = ("paper", "loihi1", "loihi1-sanafe", "truenorth", "spinnaker2", "cmos14nm")
-#: Profiles with an SNN (cmos14nm prices the Andpool only).
-SNN_PROFILES = ("paper", "loihi1", "loihi1-sanafe", "truenorth", "spinnaker2")
+SHIPPED = ("paper-unit-prices", "loihi1", "loihi1-sanafe", "loihi1-andpool-neurons", "truenorth", "spinnaker2",
+           "cmos14nm")
+#: Profiles with an SNN (cmos14nm prices the Andpool, its bitmap and their leakage only).
+SNN_PROFILES = SHIPPED[:-1]
 
-DERIVED_COUNTERS = ("input_messages", "input_hops_ew", "input_hops_ns", "andpool_gate_toggles")
+DERIVED_COUNTERS = ("input_messages", "input_hops_ew", "input_hops_ns", "andpool_gate_toggles", "bitmap_bits",
+                    "bitmap_bit_seconds", "andpool_transistor_seconds", "neuron_ticks", "merge_events")
 KNOWN_COUNTERS = FRAME_COUNTERS + RUN_COUNTERS + DERIVED_COUNTERS
-GROUPS = ("snn", "andpool")
+#: The system's stages, in processing order (static power is priced apart: :class:`Static`).
+GROUPS = ("ingestion", "andpool", "snn", "io")
+#: Groups an ``andpool = "<profile>"`` reference takes from that profile (the custom 14 nm block).
+ANDPOOL_BLOCK_GROUPS = ("ingestion", "andpool")
 
-_TOP_KEYS = {"name", "title", "description", "andpool", "mapping", "components", "static", "andpool_logic"}
+_TOP_KEYS = {"name", "title", "description", "andpool", "mapping", "components", "static", "andpool_logic", "timing"}
 _COMPONENT_KEYS = {"group", "counter", "typical", "low", "high", "source", "note", "unit"}
 _VALUE_KEYS = {"typical", "low", "high", "source", "unit"}
-_MAPPING_KEYS = {"snn_cores", "hops_ew", "hops_ns", "source"}
-_STATIC_KEYS = {"include", "typical", "low", "high", "source", "unit"}
+_MAPPING_KEYS = {"snn_cores", "hops_ew", "hops_ns", "source", "cores", "cores_per_chip", "timestep_s",
+                 "axons_per_core", "binary_synapses", "cores_source"}
+_STATIC_KEYS = {"include", "typical", "low", "high", "source", "unit", "per_core", "inside_unit_energies"}
+_TIMING_KEYS = {"step_time"}
 _LOGIC_KEYS = {"gates_per_and", "transistors_per_gate", "source", "c_transistor", "vdd", "partial_block_activity"}
 
 
@@ -62,10 +69,28 @@ class Component:
 
 @dataclass(frozen=True)
 class Mapping:
+    """Where the network sits on the chip and how the chip runs it.
+
+    ``cores``: cores the whole mapped network occupies (``cores_source`` says how it was counted);
+    ``cores_per_chip``: None when unknown; ``timestep_s``: the chip's own timestep (None: one step
+    per frame; TrueNorth ticks at 1 ms, SpiNNaker2's timestep is a software parameter);
+    ``axons_per_core``: the fan-in limit that splits the 3600 inputs (TrueNorth 256, then a merge
+    layer); ``binary_synapses``: zero-weight synapses are not events (TrueNorth's crossbar)."""
+
     snn_cores: int = 1
     hops_ew: int = 0
     hops_ns: int = 0
     source: str = ""
+    cores: int = 1
+    cores_per_chip: int | None = None
+    timestep_s: float | None = None
+    axons_per_core: int | None = None
+    binary_synapses: bool = False
+    cores_source: str = ""
+
+    @property
+    def fits(self) -> bool | None:
+        return None if self.cores_per_chip is None else self.cores <= self.cores_per_chip
 
 
 @dataclass(frozen=True)
@@ -100,8 +125,21 @@ class AndpoolLogic:
 
 @dataclass(frozen=True)
 class Static:
+    """Static power: the whole chip's (``power``) and one core's (``per_core``, for the scenario in which
+    unused cores are power-gated); ``inside_unit_energies``: the per-event figures already contain it
+    (TrueNorth's 26 pJ), so it is shown but never added to them."""
+
     power: Value        # W
     include: bool = False
+    per_core: Value | None = None
+    inside_unit_energies: bool = False
+
+
+@dataclass(frozen=True)
+class Timing:
+    """``step_time``: how long the chip is busy per frame (s), for latency, EDP and power gating."""
+
+    step_time: Value
 
 
 @dataclass(frozen=True)
@@ -115,6 +153,13 @@ class Profile:
     andpool_logic: AndpoolLogic | None = None
     static: Static | None = None
     andpool: str = "none"
+    timing: Timing | None = None
+
+    @property
+    def groups(self) -> tuple:
+        """The stages this profile prices."""
+        g = {c.group for c in self.components} | ({"andpool"} if self.andpool_logic is not None else set())
+        return tuple(x for x in GROUPS if x in g)
 
     @property
     def has_snn(self) -> bool:
@@ -185,6 +230,12 @@ class _Checker:
             self.fail(full, f"must be >= {minimum:g}, got {v!r}" if minimum else f"must not be negative, got {v!r}")
         return int(v) if integer else float(v)
 
+    def boolean(self, d: dict, key: str, where: str, default: bool = False) -> bool:
+        v = d.get(key, default)
+        if not isinstance(v, bool):
+            self.fail(f"{where}.{key}", f"must be true or false, got {v!r}")
+        return v
+
     def value(self, d: dict, where: str, unit: str, keys: set = _VALUE_KEYS, upper: float | None = None) -> Value:
         self.keys(d, keys, where)
         typ = self.number(d, "typical", where)
@@ -235,7 +286,15 @@ def load_profile(name_or_path: str | os.PathLike, *, _merge: bool = True) -> Pro
     mapping = Mapping(snn_cores=ck.number(m, "snn_cores", "mapping", required=False, default=1, integer=True, minimum=1),
                       hops_ew=ck.number(m, "hops_ew", "mapping", required=False, default=0, integer=True),
                       hops_ns=ck.number(m, "hops_ns", "mapping", required=False, default=0, integer=True),
-                      source=ck.string(m, "source", "mapping", required=False))
+                      source=ck.string(m, "source", "mapping", required=False),
+                      cores=ck.number(m, "cores", "mapping", required=False, default=1, integer=True, minimum=1),
+                      cores_per_chip=ck.number(m, "cores_per_chip", "mapping", required=False, default=None, integer=True,
+                                               minimum=1),
+                      timestep_s=ck.number(m, "timestep_s", "mapping", required=False, default=None, minimum=1e-9),
+                      axons_per_core=ck.number(m, "axons_per_core", "mapping", required=False, default=None,
+                                               integer=True, minimum=1),
+                      binary_synapses=ck.boolean(m, "binary_synapses", "mapping"),
+                      cores_source=ck.string(m, "cores_source", "mapping", required=False))
 
     comps = []
     ct = ck.table(d, "components", "", required=False) or {}
@@ -272,7 +331,15 @@ def load_profile(name_or_path: str | os.PathLike, *, _merge: bool = True) -> Pro
         inc = stt.get("include", False)
         if not isinstance(inc, bool):
             ck.fail("static.include", f"must be true or false, got {inc!r}")
-        static = Static(ck.value({k: v for k, v in stt.items() if k != "include"}, "static", "W"), inc)
+        pc = ck.table(stt, "per_core", "static", required=False)
+        static = Static(ck.value({k: v for k, v in stt.items() if k in _VALUE_KEYS}, "static", "W"), inc,
+                        None if pc is None else ck.value(pc, "static.per_core", "W"),
+                        ck.boolean(stt, "inside_unit_energies", "static"))
+    timing = None
+    tt = ck.table(d, "timing", "", required=False)
+    if tt is not None:
+        ck.keys(tt, _TIMING_KEYS, "timing")
+        timing = Timing(ck.value(ck.table(tt, "step_time", "timing"), "timing.step_time", "s"))
 
     if andpool not in ("none",) and _merge:
         if logic is not None:
@@ -284,10 +351,14 @@ def load_profile(name_or_path: str | os.PathLike, *, _merge: bool = True) -> Pro
         if other.andpool_logic is None and not any(c.group == "andpool" for c in other.components):
             ck.fail("andpool", f"profile {andpool!r} has no Andpool model")
         logic = other.andpool_logic
-        comps += [c for c in other.components if c.group == "andpool"]
+        comps += [c for c in other.components if c.group in ANDPOOL_BLOCK_GROUPS]
     if not comps and logic is None:
         ck.fail("components", "missing (a profile needs at least one component or an [andpool_logic] table)")
-    return Profile(name, title, desc, str(path), mapping, tuple(comps), logic, static, andpool)
+    names = [c.name for c in comps]
+    dup = sorted({x for x in names if names.count(x) > 1})
+    if dup:
+        ck.fail(f"components.{dup[0]}", f"defined here and in the Andpool profile {andpool!r}")
+    return Profile(name, title, desc, str(path), mapping, tuple(comps), logic, static, andpool, timing)
 
 
 def shipped_profiles() -> list[Profile]:

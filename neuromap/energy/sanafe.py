@@ -272,7 +272,7 @@ def _by_component(e) -> tuple[dict, dict]:
     ours = dict.fromkeys(COMPONENTS, 0.0)
     other = {}
     for ln in e.lines:
-        comp = SANAFE_COMPONENT.get(ln.counter)
+        comp = SANAFE_COMPONENT.get(ln.counter) if ln.group == "snn" else None
         if comp is not None:
             ours[comp] += ln.energy_j
         elif ln.energy_j:

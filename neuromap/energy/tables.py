@@ -82,14 +82,17 @@ def andpool_range_table(run_dir=None, profile="cmos14nm", *, counters: Counters 
                  "energy_per_frame_low_j": full["low"], "energy_per_frame_high_j": full["high"],
                  "source": f"{lg.c_transistor.source}; {lg.vdd.source}"})
     if c is not None:
+        from neuromap.energy.claims import _sum
+
         e = account(c, prof)
+        sw = _sum(e, "andpool_switching")
         T = max(c.n_frames, 1)
-        a_typ = e.andpool[0] / T / full["typical"] if full["typical"] else 0.0
+        a_typ = sw[0] / T / full["typical"] if full["typical"] else 0.0
         rows.append({"scenario": f"{prof.name} on this run's activity (mean per frame)",
                      "label": f"{prof.name}: this run's activity", "gates": blocks * g,
                      "transistors": int(blocks * g * lg.transistors_per_gate), "c_transistor_f": lg.c_transistor.typical,
-                     "vdd_v": lg.vdd.typical, "activity": a_typ, "energy_per_frame_j": e.andpool[0] / T,
-                     "energy_per_frame_low_j": e.andpool[1] / T, "energy_per_frame_high_j": e.andpool[2] / T,
+                     "vdd_v": lg.vdd.typical, "activity": a_typ, "energy_per_frame_j": sw[0] / T,
+                     "energy_per_frame_low_j": sw[1] / T, "energy_per_frame_high_j": sw[2] / T,
                      "source": f"{c.total('i0_lit') / T:.4g} lit I0 and {c.total('input_spikes') / T:.4g} lit I10 pixels per frame; "
                                f"partial_block_activity {lg.partial_block_activity.low:g}-{lg.partial_block_activity.high:g}"})
     return pd.DataFrame(rows)
