@@ -32,6 +32,9 @@ class Preprocessed:
     dt: float
     n_events: int                 # all events of the recording (whole sensor)
     meta: dict = field(default_factory=dict)
+    #: (T, H/p, ceil(W/p/8)) uint8: I0 OR-pooled by p = :func:`preview_pool` and bit-packed along
+    #: x, for display only (``roi_frames.npz`` of a run directory, ``neuromap animate``)
+    preview: np.ndarray | None = None
 
     @property
     def n_frames(self) -> int:
@@ -57,18 +60,25 @@ def _check_roi(roi, sensor_size, cfg: ModelConfig) -> tuple[int, int, int, int]:
     return (x, y, w, h)
 
 
+def preview_pool(and_block: int) -> int:
+    """OR-pool block of the display copy of I0: half the Andpool block when that is even (600x600
+    -> 120x120 for the 10x10 Andpool), else the Andpool block; it always divides the ROI."""
+    return and_block // 2 if and_block % 2 == 0 else and_block
+
+
 class _Accumulator:
     """Per-frame products collected block by block while a recording streams past."""
 
     def __init__(self, cfg: ModelConfig):
         self.cfg = cfg
-        self.i10, self.body, self.i0_lit = [], [], []
+        self.i10, self.body, self.i0_lit, self.preview = [], [], [], []
 
     def add(self, frames: np.ndarray) -> None:
         cfg = self.cfg
         self.i0_lit.append(frames.reshape(len(frames), -1).sum(axis=1))
         self.i10.append(andpool(frames, cfg.and_block))
         self.body.append(orpool(andpool(frames, cfg.body_and_block), cfg.body_or_block))
+        self.preview.append(np.packbits(orpool(frames, preview_pool(cfg.and_block)), axis=-1))
 
 
 def preprocess_chunks(chunks, sensor_size, cfg: ModelConfig, roi, *, duration_us: int | None = None,
@@ -112,14 +122,19 @@ def preprocess_chunks(chunks, sensor_size, cfg: ModelConfig, roi, *, duration_us
     i10 = np.concatenate(acc.i10) if acc.i10 else np.zeros((0, h // cfg.and_block, w // cfg.and_block), bool)
     body = np.concatenate(acc.body) if acc.body else np.zeros_like(i10)
     i0_lit = np.concatenate(acc.i0_lit) if acc.i0_lit else np.zeros(0, np.int64)
+    pp = preview_pool(cfg.and_block)
+    preview = (np.concatenate(acc.preview) if acc.preview
+               else np.zeros((0, h // pp, -(-(w // pp) // 8)), np.uint8))
     if len(i10) < T:  # trailing empty frames the stream never saw
         pad = T - len(i10)
         i10 = np.concatenate([i10, np.zeros((pad,) + i10.shape[1:], bool)])
         body = np.concatenate([body, np.zeros((pad,) + body.shape[1:], bool)])
         i0_lit = np.concatenate([i0_lit, np.zeros(pad, np.int64)])
+        preview = np.concatenate([preview, np.zeros((pad,) + preview.shape[1:], np.uint8)])
     events_per_frame = np.zeros(T, dtype=np.int64)
     events_per_frame[:min(T, counts.size)] = counts[:T]
-    return Preprocessed(i10[:T], body[:T], events_per_frame, i0_lit[:T].astype(np.int64), roi, cfg.dt, n_events)
+    return Preprocessed(i10[:T], body[:T], events_per_frame, i0_lit[:T].astype(np.int64), roi, cfg.dt, n_events,
+                        preview=preview[:T])
 
 
 def _array_chunks(events: np.ndarray, n: int = 1_000_000):

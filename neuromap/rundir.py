@@ -19,6 +19,10 @@ A **run directory** (``neuromap imitate REC --model MODEL_DIR --out RUN_DIR``) h
 * ``spikes.csv``    ``step,time_s,neuron`` (neuron 1-based, :func:`spikes_table`)
 * ``input_spikes.npz`` ``s``: bool (T, n_inputs), the I10 frames fed to the SNN; ``traces.npz``
   (``v``, ``g``); ``student.csv``, ``student_cycles.csv``, ``gait.png``
+* ``roi_frames.npz`` ``bits``: uint8 (T, h, ceil(width/8)), the 40 ms event frames inside the ROI
+  OR-pooled by ``pool`` (:func:`neuromap.preprocess.preview_pool`: 600x600 -> 120x120) and
+  bit-packed along x (``np.unpackbits(bits, axis=-1, count=width)``); for display only
+  (``neuromap animate``), measured 290 kB for 12 s of video at 0.5 Hz/pixel noise
 
 A training directory is a run directory of phase ``train`` whose ``activity.npz`` covers one pass
 (``frames_per_loop``) while ``n_frames`` and ``spikes.csv`` span all ``loops`` passes.
@@ -139,6 +143,11 @@ def write_run_dir(out, run, cfg, pre, *, summary: dict, student) -> None:
     save_npz(out.path("input_spikes.npz"), s=pre.flat)
     save_npz(out.path("traces.npz"), v=run.v, g=run.g)
     save_activity(pre, out.path("activity.npz"))
+    if pre.preview is not None:  # display copy of the ROI event frames (neuromap animate)
+        from neuromap.preprocess import preview_pool
+
+        save_npz(out.path("roi_frames.npz"), bits=pre.preview, pool=preview_pool(cfg.and_block),
+                 width=pre.roi[2] // preview_pool(cfg.and_block))
     write_csv(student, out.path("student.csv"))
     pd.DataFrame(student.cycles, columns=["leg", "start_s", "end_s"]).to_csv(out.path("student_cycles.csv"),
                                                                             index=False)

@@ -52,7 +52,14 @@ def test_the_student_legs_follow_student_csv(run_dir):
     seg, lifted = _leg_lines(run.hip[j], run.lift[j])
     rest, _ = _leg_lines(np.zeros(6), np.zeros(6))
     assert lifted[0] and np.linalg.norm(seg[0, 1] - seg[0, 0]) < np.linalg.norm(rest[0, 1] - rest[0, 0])
-    assert run.roi_frames.shape == (len(run.v), 150, 150) and run.roi_frames.any()
+    assert run.roi_frames.shape == (len(run.v), 120, 120) and run.roi_frames.any()
+    # the run directory's display copy equals the ROI frames framed again from the recording
+    from neuromap.report.animate import roi_preview
+    import json
+
+    s = json.loads((run_dir / "summary.json").read_text())
+    assert (run_dir / "roi_frames.npz").stat().st_size < 40_000 * len(run.v) * run.dt   # < 40 kB per second
+    assert np.array_equal(run.roi_frames, roi_preview(s["recording"], s["roi"], s["dt"], len(run.v), 5))
     assert run.i10.shape == (len(run.v), 60, 60) and run.spikes.sum() > 0
 
 

@@ -2,8 +2,8 @@
 
 Frame k (one per 40 ms SNN step, ``t = k * dt``) shows side by side:
 
-1. the expert's event frame k inside the region of interest (polarities merged; OR-pooled by
-   ``roi_pool`` for display: 600x600 -> 150x150 by default),
+1. the expert's event frame k inside the region of interest (polarities merged; OR-pooled for
+   display, 600x600 -> 120x120: ``roi_frames.npz``),
 2. the I10 image (60x60, the SNN's input spikes of step k, from ``input_spikes.npz``),
 3. the six neurons' membrane potentials up to t (``traces.npz``, each scaled so rest is 0 and
    threshold 1, stacked one above the other) with their output spikes (``spikes.csv``) as dots,
@@ -26,8 +26,6 @@ import numpy as np
 
 from neuromap.errors import UserError
 
-#: display pooling of the 600x600 ROI event frame (OR over 4x4 blocks)
-ROI_POOL = 4
 #: legs from above, robot heading +x (image y up here): hip position (x, y) on a 2.5 x 1.5 body
 #: and the rest angle of the leg (deg); legs 1-3 left front-to-rear, 4-6 right rear-to-front
 #: (neuromap.events.synth.hexapod's numbering; tripods {1,3,5} | {2,4,6})
@@ -97,7 +95,7 @@ def load_run(run_dir) -> RunData:
                    st[lifts].to_numpy(), roi_frames, v_rest, v_thresh, title)
 
 
-def roi_preview(recording, roi, dt: float, n: int, pool: int = ROI_POOL) -> np.ndarray:
+def roi_preview(recording, roi, dt: float, n: int, pool: int) -> np.ndarray:
     """(n, h/pool, w/pool) bool: the 40 ms event frames of ``recording`` inside ``roi`` (x, y, w, h),
     OR-pooled by ``pool`` (streamed; memory bounded by one block of frames)."""
     from neuromap.events.io import open_stream
@@ -115,14 +113,21 @@ def roi_preview(recording, roi, dt: float, n: int, pool: int = ROI_POOL) -> np.n
 
 
 def _roi_frames(d: Path, s: dict, T: int) -> np.ndarray:
+    from neuromap.preprocess import preview_pool
+
     if (d / "roi_frames.npz").is_file():
-        with np.load(d / "roi_frames.npz") as z:
-            shape = tuple(int(a) for a in z["shape"])
-            return np.unpackbits(z["bits"], count=int(np.prod(shape))).reshape(shape).astype(bool)
-    rec = s.get("recording")
+        try:
+            with np.load(d / "roi_frames.npz") as z:
+                x = np.unpackbits(z["bits"], axis=-1, count=int(z["width"])).astype(bool)
+        except (KeyError, ValueError, OSError) as exc:
+            raise UserError(f"{d / 'roi_frames.npz'}: unreadable ({type(exc).__name__}: {exc})") from None
+        if len(x) != T:
+            raise UserError(f"{d / 'roi_frames.npz'}: {len(x)} frames, the run has {T}")
+        return x
+    rec = s.get("recording")  # run directories written before roi_frames.npz existed
     if not rec or not Path(rec).is_file():
         raise UserError(f"{d}: has no roi_frames.npz and its recording {rec} is gone (needed for the event frames)")
-    return roi_preview(rec, s["roi"], float(s["dt"]), T)
+    return roi_preview(rec, s["roi"], float(s["dt"]), T, preview_pool(int(s.get("and_block", 10))))
 
 
 def _leg_lines(hip_t: np.ndarray, lift_t: np.ndarray):
@@ -148,7 +153,7 @@ def render(run: RunData, out, *, start_s: float = 0.0, duration_s: float | None 
     from matplotlib import animation
 
     from neuromap.report.figures import LEG_COLORS
-    from neuromap.rundir import atomic_path
+    from neuromap.atomic import atomic_path
 
     out = Path(out)
     suffix = out.suffix.lower()
