@@ -152,6 +152,10 @@ def _profile_file(tmp_path, edit, name="mine.toml"):
     (lambda t: t.replace("hops_ew = 0", "hops_ew = -1"), r"mapping\.hops_ew: must not be negative"),
     (lambda t: t.replace('name = "loihi1"', 'name = "loihi1"\ncolour = "blue"'), r": colour: unknown key"),
     (lambda t: t.replace("include = false", "include = 0"), r"static\.include: must be true or false"),
+    (lambda t: t.replace("typical = 81e-12", "typical = nan"), r"neuron_update_active\.typical: must be finite"),
+    (lambda t: t.replace("\ncores = 1 ", "\ncores = 0 "), r"mapping\.cores: must be >= 1"),
+    (lambda t: t.replace("typical = 1.0e-6", "typical = -1.0e-6"), r"timing\.step_time\.typical: must not be negative"),
+    (lambda t: t.replace('group = "snn"', 'group = "sensor"', 1), r"group: must be one of ingestion, andpool, snn, io"),
 ])
 def test_bad_profile_files(tmp_path, edit, match):
     p = _profile_file(tmp_path, edit)
@@ -277,6 +281,38 @@ def test_cli_bad_input(tmp_path, capsys):
     msg = _bad_cli(["energy", str(empty), "--out", str(out)], capsys, out)
     assert "run directory without counters" in msg
     _bad_cli(["energy", str(run), "--out", str(out), "--hops-ew", "-1"], capsys, out)
+    for bad, word in (("nan", "finite"), ("inf", "finite")):
+        p = _profile_file(tmp_path, lambda t: t.replace("typical = 52e-12", f"typical = {bad}"), f"{bad}.toml")
+        msg = _bad_cli(["energy", str(run), "--profile", str(p), "--out", str(out)], capsys, out)
+        assert word in msg and "neuron_update_inactive.typical" in msg
+    msg = _bad_cli(["energy", str(run), "--out", str(out), "--scenario", "paper"], capsys, out)
+    assert "unknown scenario 'paper'" in msg and "paper-activity" in msg
+    msg = _bad_cli(["energy", str(run), "--out", str(out), "--power", "off"], capsys, out)
+    assert "unknown power scenario" in msg
+    msg = _bad_cli(["energy", str(run), "--profile", "paper-unit-prices", "--stages", "snn,ingestion", "--out",
+                    str(out)], capsys, out)
+    assert "lacks the 'ingestion' stage" in msg
+    msg = _bad_cli(["energy", str(run), "--profile", "paper-unit-prices", "--static", "--power", "gated", "--out",
+                    str(out)], capsys, out)
+    assert "[timing]" in msg
+
+
+def test_cli_scenarios_and_metrics(tmp_path, capsys):
+    run = small_run(tmp_path)
+    out = tmp_path / "pa"
+    assert main(["energy", str(run), "--profile", "paper-unit-prices", "--scenario", "paper-activity", "--out",
+                 str(out)]) == 0
+    doc = json.loads((out / "energy.json").read_text())
+    # the paper's arithmetic: 2 spikes x 1.7 nJ + one 2.5 nJ Andpool application per movement
+    assert doc["scenario"] == "paper-activity" and doc["per_movement"]["total_j"] == pytest.approx(5.9e-9)
+    out = tmp_path / "tn"
+    assert main(["energy", str(run), "--profile", "truenorth", "--static", "--power", "cores", "--out", str(out)]) == 0
+    doc = json.loads((out / "energy.json").read_text())
+    nb = doc["neurobench"]
+    assert nb["dense_synaptic_ops_per_frame"] == 6 * 4 and nb["activation_sparsity"] == pytest.approx(1 - 4 / 30)
+    assert nb["latency_s"] == pytest.approx(0.04) and nb["edp_js"] == pytest.approx(doc["per_frame"]["total_j"] * 0.04)
+    assert "static_j" not in doc and any("inside" in n for n in doc["notes"])   # inside its 26 pJ: not added
+    assert "16 core(s)" in (out / "energy.md").read_text()
 
 
 def test_cli_bad_input_leaves_existing_out_alone(tmp_path, capsys):

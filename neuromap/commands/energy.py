@@ -12,7 +12,8 @@ def add_parser(sub) -> None:
                        description=__doc__)
     p.add_argument("run_dir", help="run directory (from 'neuromap imitate') or model directory (from 'neuromap train')")
     p.add_argument("--profile", default="loihi1",
-                   help="shipped profile (paper, loihi1, loihi1-sanafe, truenorth, spinnaker2, cmos14nm) or a TOML path")
+                   help="shipped profile (paper-unit-prices, loihi1, loihi1-sanafe, loihi1-andpool-neurons, truenorth, "
+                        "spinnaker2, cmos14nm) or a TOML path")
     p.add_argument("--out", required=True, help="directory to write energy.json, energy.csv, energy.md")
     p.add_argument("--static", action="store_true", help="also count the profile's static power (off by default)")
     p.add_argument("--hops-ew", type=int, default=None, help="east-west tile hops of each input spike (default: the profile's)")
@@ -20,6 +21,15 @@ def add_parser(sub) -> None:
     p.add_argument("--sanafe-check", action="store_true", default=None,
                    help="also simulate the mapped network on SANA-FE's Loihi model and compare (test runs; "
                         "on by default for --profile loihi1-sanafe)")
+    p.add_argument("--scenario", default="this-run",
+                   help="activity: this-run (the run's counters) or paper-activity (1-3 input spikes and one "
+                        "Andpool application per leg movement)")
+    p.add_argument("--power", default="always-on",
+                   help="static-power scenario with --static: always-on (whole chip), cores (only the used cores), "
+                        "gated (chip off between frames)")
+    p.add_argument("--stages", default=None,
+                   help="comma-separated stages the profile must price (ingestion,andpool,snn,io): a profile that "
+                        "lacks one is an error")
     p.set_defaults(func=run)
 
 
@@ -30,7 +40,9 @@ def run(args) -> int:
     from neuromap.workflows.energy import write_energy
 
     doc = write_energy(args.run_dir, args.profile, args.out, include_static=True if args.static else None,
-                       hops_ew=args.hops_ew, hops_ns=args.hops_ns, sanafe_check=args.sanafe_check)
+                       hops_ew=args.hops_ew, hops_ns=args.hops_ns, sanafe_check=args.sanafe_check,
+                       scenario=args.scenario, power=args.power,
+                       stages=[x.strip() for x in args.stages.split(",") if x.strip()] if args.stages else None)
     per = doc.get("per_movement") or doc.get("per_frame")
     scope = "leg movement" if doc.get("per_movement") else "frame"
     msg = (f"{doc['profile']}: {fmt_j(doc['total_j'])} for the {doc['phase']} run "

@@ -1,10 +1,12 @@
 """``energy.md``: one run's energy under one profile, as Markdown readable without the paper."""
 from __future__ import annotations
 
+from neuromap.energy.profile import GROUPS
 from neuromap.energy.units import fmt_j as _fmt_j
 
 
-def energy_markdown(energies: dict, sanafe=None) -> str:
+def energy_markdown(energies: dict, sanafe=None, *, scenario: str = "this-run", power: str = "always-on",
+                    metrics: dict | None = None) -> str:
     """``energy.md``: the phases of one run under one profile, readable without the paper."""
     first = next(iter(energies.values()))
     p = first.profile
@@ -14,7 +16,9 @@ def energy_markdown(energies: dict, sanafe=None) -> str:
     elif first.include_static:
         out += ["**INCLUDES STATIC POWER** (an order-of-magnitude chip figure: see its source below).", ""]
     else:
-        out += ["Dynamic energy only: static power (leakage, clocks, idle chip) is **not** counted.", ""]
+        out += ["Chip static power is **not** counted (leakage of the 14 nm Andpool and bitmap is, in their stages).", ""]
+    out += [f"Activity scenario: **{scenario}**; power scenario: **{power}**. Stages this profile prices: "
+            f"{', '.join(p.groups)}; not priced: {', '.join(g for g in GROUPS if g not in p.groups) or 'none'}.", ""]
     for phase, e in energies.items():
         c = e.counters
         out += [f"## {phase} phase", "",
@@ -22,14 +26,14 @@ def energy_markdown(energies: dict, sanafe=None) -> str:
                 f"{c.total('input_spikes')} input spikes (lit I10 pixels), {c.total('output_spikes')} output spikes, "
                 f"{c.movements if c.movements is not None else 'unknown'} leg movements"
                 + (f", {c.loops} passes over the training recording" if c.phase == "train" else "") + ".", "",
-                "| scope | total | SNN | Andpool |" + (" static |" if e.include_static else ""),
-                "|---|---|---|---|" + ("---|" if e.include_static else "")]
+                "| scope | total | " + " | ".join(GROUPS) + " |" + (" static |" if e.include_static else ""),
+                "|---|---|" + "---|" * len(GROUPS) + ("---|" if e.include_static else "")]
         for scope in ("run", "frame", "movement", "gait_cycle"):
             s = e.summary(scope)
             if s is None:
                 continue
             cells = [f"{_fmt_j(s[k + '_j'])} ({_fmt_j(s[k + '_j_low'])}–{_fmt_j(s[k + '_j_high'])})"
-                     for k in ("total", "snn", "andpool") + (("static",) if e.include_static else ())]
+                     for k in ("total",) + GROUPS + (("static",) if e.include_static else ())]
             out.append(f"| per {scope.replace('_', ' ')} | " + " | ".join(cells) + " |")
         out += ["", "| component | group | count | energy each | energy | low–high | source |", "|---|---|---|---|---|---|---|"]
         for l in e.lines + ([e.static] if e.include_static and e.static else []):
@@ -38,8 +42,15 @@ def energy_markdown(energies: dict, sanafe=None) -> str:
                        f"{_fmt_j(l.energy_low_j)}–{_fmt_j(l.energy_high_j)} | {l.source} |")
         out += [""] + [f"- {n}" for n in e.notes] + [""]
     m = p.mapping
-    out += ["## Mapping", "", f"SNN on {m.snn_cores} core(s); each input spike crosses {m.hops_ew} east-west and "
-            f"{m.hops_ns} north-south tile hops ({m.source}).", ""]
+    fits = {None: "chip size unknown", True: f"fits ({m.cores_per_chip} per chip)", False: f"does NOT fit ({m.cores_per_chip} per chip)"}
+    out += ["## Mapping", "", f"The network takes {m.cores} core(s): {fits[m.fits]} ({m.cores_source or 'not stated'}). "
+            f"Each input spike reaches {m.snn_cores} core(s) and crosses {m.hops_ew} east-west and "
+            f"{m.hops_ns} north-south tile hops ({m.source})"
+            + (f"; the chip's own timestep is {m.timestep_s * 1e3:g} ms" if m.timestep_s else "") + ".", ""]
+    if metrics:
+        out += ["## NeuroBench metrics and timing", "", "| metric | value |", "|---|---|"]
+        out += [f"| {k} | {v:.6g} |" if isinstance(v, float) else f"| {k} | {v} |" for k, v in metrics.items()]
+        out += [""]
     if sanafe is not None:
         out += ["## SANA-FE cross-check", "", sanafe.markdown(), ""]
     out += ["Equations: `neuromap.energy.account` and `neuromap.energy.counters` docstrings.", ""]

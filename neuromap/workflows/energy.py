@@ -9,14 +9,18 @@ from neuromap.errors import UserError
 
 
 def write_energy(run_dir, profile, out_dir, *, include_static: bool | None = None, hops_ew=None, hops_ns=None,
-                 sanafe_check: bool | None = None) -> dict:
+                 sanafe_check: bool | None = None, scenario: str = "this-run", power: str = "always-on",
+                 stages=None) -> dict:
     """Account ``run_dir`` (and, for a test run, the training phase of its model) and write
     ``energy.json``, ``energy.csv`` (components x scopes), ``energy_frames.csv`` and ``energy.md``
     atomically into ``out_dir``. Returns the energy.json dict.
 
     ``sanafe_check``: also simulate the mapped network on SANA-FE (:mod:`neuromap.energy.sanafe`)
     and write ``sanafe_check.json``; None (default) does so for profile ``loihi1-sanafe`` on a test
-    run (a run without input spikes or model is then accounted with a note), True insists on it."""
+    run (a run without input spikes or model is then accounted with a note), True insists on it.
+    ``scenario``: activity (:data:`neuromap.energy.scenarios.SCENARIOS`); ``power``: static-power scenario
+    (:data:`neuromap.energy.account.POWER_MODES`); ``stages``: stages the profile must price (a
+    :class:`UserError` names the missing one)."""
     import pandas as pd
 
     from neuromap.energy.counters import collect, training_dir_of
@@ -24,13 +28,22 @@ def write_energy(run_dir, profile, out_dir, *, include_static: bool | None = Non
 
     prof = load_profile(profile) if not isinstance(profile, Profile) else profile
     prof = prof.with_mapping(hops_ew=hops_ew, hops_ns=hops_ns)
+    from neuromap.energy.account import POWER_MODES, check_stages
+    from neuromap.energy.metrics import neurobench_metrics, timing_metrics
+    from neuromap.energy.scenarios import check_scenario, scenario_counters
+
+    check_scenario(scenario)
+    if power not in POWER_MODES:
+        raise UserError(f"unknown power scenario {power!r} (known: {', '.join(POWER_MODES)})")
+    if stages:
+        check_stages(prof, stages)
     c = collect(run_dir)
-    energies = {c.phase: account(c, prof, include_static=include_static)}
+    energies = {c.phase: account(scenario_counters(c, scenario), prof, include_static=include_static, power=power)}
     tdir = training_dir_of(c)
     train_note = None
     if tdir is not None:
         try:
-            energies["train"] = account(collect(tdir), prof, include_static=include_static)
+            energies["train"] = account(collect(tdir), prof, include_static=include_static, power=power)
         except UserError as exc:   # the test run's own energy does not depend on it
             train_note = f"training phase ({tdir}) not accounted: {exc}"
             energies[c.phase].notes.append(train_note)
@@ -52,6 +65,10 @@ def write_energy(run_dir, profile, out_dir, *, include_static: bool | None = Non
     main = energies[c.phase]
     doc = main.to_dict()
     doc["phases"] = {ph: (e.to_dict() if ph != c.phase else "this document") for ph, e in energies.items()}
+    doc["scenario"], doc["power"] = scenario, power
+    doc["stages_priced"] = list(prof.groups)
+    mt = {**neurobench_metrics(c), **{k: v for k, v in timing_metrics(main).items() if k != "profile"}}
+    doc["neurobench"] = mt
     if check is not None:
         doc["sanafe_check"] = check.to_dict()
     rows = []
@@ -75,7 +92,7 @@ def write_energy(run_dir, profile, out_dir, *, include_static: bool | None = Non
         out.write_json("energy.json", doc)
         pd.DataFrame(rows).to_csv(out.path("energy.csv"), index=False)
         main.frames_table().to_csv(out.path("energy_frames.csv"), index=False)
-        out.write_text("energy.md", energy_markdown(energies, check))
+        out.write_text("energy.md", energy_markdown(energies, check, scenario=scenario, power=power, metrics=mt))
         if check is not None:
             out.write_json("sanafe_check.json", check.to_dict())
     return doc
