@@ -4,18 +4,30 @@ Each command module defines ``add_parser(subparsers)`` (which sets ``func``) and
 the library. Bad input anywhere raises :class:`neuromap.errors.UserError`: it is printed as one
 ``error: ...`` line on stderr and the process exits with code 2, with no traceback. A failure of
 the tool itself (:class:`neuromap.errors.ToolError`: a backend crashed or is missing, a Lava run
-passed ``--deadline``) prints one ``error: ...`` line per failure and exits with code 3.
+passed ``--deadline``) prints one ``error: ...`` line per failure and exits with code 3. Warnings
+are ``warning: ...`` lines. Ctrl-C (SIGINT) and SIGTERM both stop the command cleanly (staging
+folders removed, ``--out`` untouched): exit 130 and 143.
+
+Options every command has: ``--max-memory SIZE`` (the memory budget, :mod:`neuromap.memory`);
+commands that read a recording also take ``--sensor WxH`` (override the file's sensor size) and
+``--t0 zero|first`` (frames from t = 0, the default, or from the first event). A command with
+``--out`` holds that folder's lock (:class:`neuromap.atomic.OutLock`) while it runs.
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import signal
 import sys
+import warnings
 
 from neuromap.errors import ToolError, UserError
 
 #: Subcommands, in the order they are listed by --help (module name in neuromap.commands).
 COMMANDS = ("synth", "info", "train", "imitate", "validate", "energy", "report", "demo", "sweep", "animate")
+#: Commands that read event recordings (they take --sensor and --t0).
+READERS = ("synth", "info", "train", "imitate", "validate")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -37,13 +49,69 @@ def build_parser() -> argparse.ArgumentParser:
                 continue  # not built yet
             raise
         mod.add_parser(sub)
+    for name, p in sub.choices.items():
+        p.add_argument("--max-memory", default=None, metavar="SIZE",
+                       help="memory budget for data-sized arrays, e.g. 4G (default: $NEUROMAP_MAX_MEMORY or "
+                            "half the physical memory, at most 8G)")
+        if name in READERS:
+            p.add_argument("--sensor", default=None, metavar="WxH",
+                           help="sensor size, overriding the file's (default: the file's, else the camera it "
+                                "names, else the smallest known sensor holding the events, with a warning)")
+            p.add_argument("--t0", default="zero", choices=("zero", "first"),
+                           help="time origin of the frames: t = 0 (default) or the first event")
     return parser
+
+
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, handled like Ctrl-C."""
+
+
+def _on_sigterm(signum, frame):
+    raise _Terminated()
+
+
+@contextlib.contextmanager
+def _command_context(args):
+    """Memory budget, read options, warnings as one line, SIGTERM as Ctrl-C, the --out lock."""
+    from neuromap import memory
+    from neuromap.events.io import read_options
+    from neuromap.atomic import OutLock
+
+    memory.set_limit(None if args.max_memory is None else memory.parse_size(args.max_memory))
+    seen = set()
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        text = str(message)
+        if text not in seen:
+            seen.add(text)
+            print(f"warning: {text}", file=sys.stderr)
+
+    old_term = None
+    try:
+        old_term = signal.signal(signal.SIGTERM, _on_sigterm)
+    except ValueError:   # not the main thread: leave signals alone
+        pass
+    lock = OutLock(args.out) if isinstance(getattr(args, "out", None), str) else None
+    try:
+        with warnings.catch_warnings(), \
+                read_options(getattr(args, "sensor", None), getattr(args, "t0", "zero") or "zero"):
+            warnings.showwarning = show
+            if lock is not None:
+                lock.acquire()
+            yield
+    finally:
+        if lock is not None:
+            lock.release()
+        memory.set_limit(None)
+        if old_term is not None:
+            signal.signal(signal.SIGTERM, old_term)
 
 
 def main(argv: list[str] | None = None) -> int:
     try:
         args = build_parser().parse_args(argv)
-        rc = args.func(args)
+        with _command_context(args):
+            rc = args.func(args)
         return int(rc or 0)
     except ToolError as exc:  # a backend failed, a deadline passed: exit 3 (before UserError)
         for line in exc.lines:
@@ -52,6 +120,13 @@ def main(argv: list[str] | None = None) -> int:
     except UserError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return UserError.exit_code
+    except MemoryError:
+        print("error: out of memory: the input needs more memory than this machine (or its limits) allow; "
+              "a smaller --max-memory makes neuromap refuse such input before it allocates", file=sys.stderr)
+        return UserError.exit_code
+    except _Terminated:
+        print("error: terminated (SIGTERM)", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         return 130

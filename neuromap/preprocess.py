@@ -66,75 +66,135 @@ def preview_pool(and_block: int) -> int:
     return and_block // 2 if and_block % 2 == 0 else and_block
 
 
-class _Accumulator:
-    """Per-frame products collected block by block while a recording streams past."""
+def frame_bytes(cfg: ModelConfig) -> int:
+    """Memory one frame of a recording costs from preprocessing to the SNN's outputs (bytes): the
+    I10 and I_body images (1 byte per input each), two per-frame counts, the numpy backend's float
+    drive (8 bytes per input), the bit-packed display copy of I0 and the (T, n) traces the backends
+    return (4 float64/bool arrays)."""
+    return 10 * cfg.n_inputs + 16 + 32 * cfg.n_neurons + _preview_bytes(cfg)
 
-    def __init__(self, cfg: ModelConfig):
-        self.cfg = cfg
-        self.i10, self.body, self.i0_lit, self.preview = [], [], [], []
 
-    def add(self, frames: np.ndarray) -> None:
+def _preview_shape(cfg: ModelConfig, w: int, h: int) -> tuple[int, int]:
+    pp = preview_pool(cfg.and_block)
+    return h // pp, -(-(w // pp) // 8)
+
+
+def _preview_bytes(cfg: ModelConfig) -> int:
+    side = int(round(cfg.n_inputs ** 0.5)) * cfg.and_block     # the ROI's side
+    a, b = _preview_shape(cfg, side, side)
+    return a * b
+
+
+class _Frames:
+    """The per-frame products, written in place as frame blocks arrive (capacity grows by
+    doubling, within the memory budget); frames no block covers stay zero, so a gap of empty time
+    costs neither framing nor pooling work."""
+
+    def __init__(self, cfg: ModelConfig, w: int, h: int, source: str, window_us: int):
+        self.cfg, self.source, self.window_us = cfg, source, window_us
+        self.shape = (h // cfg.and_block, w // cfg.and_block)
+        self.per_frame = frame_bytes(cfg)
+        self.cap = 0
+        self.used = 0
+        self.i10 = np.zeros((0,) + self.shape, bool)
+        self.body = np.zeros((0,) + self.shape, bool)
+        self.i0_lit = np.zeros(0, np.int64)
+        self.events = np.zeros(0, np.int64)
+        self.preview = np.zeros((0,) + _preview_shape(cfg, w, h), np.uint8)
+
+    def max_frames(self) -> int:
+        from neuromap import memory
+
+        return max(memory.limit() // self.per_frame, 1)
+
+    def refuse(self, need: int, index: int, t: int):
+        from neuromap import memory
+
+        memory.check(need * self.per_frame, f"{self.source}: event {index} at t = {t} us lies in frame {need - 1:,} "
+                                            f"({self.window_us / 1000:g} ms frames from t = 0), so its frames")
+
+    def reserve(self, need: int) -> None:
+        if need <= self.cap:
+            return
+        new = max(need, min(2 * self.cap, self.max_frames() - self.cap))
+        arrays = []
+        for old in (self.i10, self.body, self.i0_lit, self.events, self.preview):
+            a = np.zeros((new,) + old.shape[1:], old.dtype)
+            a[:self.used] = old[:self.used]
+            arrays.append(a)
+        self.i10, self.body, self.i0_lit, self.events, self.preview = arrays
+        self.cap = new
+
+    def put(self, start: int, frames: np.ndarray) -> None:
         cfg = self.cfg
-        self.i0_lit.append(frames.reshape(len(frames), -1).sum(axis=1))
-        self.i10.append(andpool(frames, cfg.and_block))
-        self.body.append(orpool(andpool(frames, cfg.body_and_block), cfg.body_or_block))
-        self.preview.append(np.packbits(orpool(frames, preview_pool(cfg.and_block)), axis=-1))
+        k = start + len(frames)
+        self.reserve(k)
+        self.i0_lit[start:k] = frames.reshape(len(frames), -1).sum(axis=1)
+        self.i10[start:k] = andpool(frames, cfg.and_block)
+        self.body[start:k] = orpool(andpool(frames, cfg.body_and_block), cfg.body_or_block)
+        self.preview[start:k] = np.packbits(orpool(frames, preview_pool(cfg.and_block)), axis=-1)
+        self.used = max(self.used, k)
+
+    def count(self, k: np.ndarray) -> None:
+        if k.size:
+            k0 = int(k[0])
+            c = np.bincount(k - k0)
+            self.events[k0:k0 + c.size] += c
+            self.used = max(self.used, k0 + c.size)
 
 
 def preprocess_chunks(chunks, sensor_size, cfg: ModelConfig, roi, *, duration_us: int | None = None,
-                      progress=None) -> Preprocessed:
+                      progress=None, source: str = "recording") -> Preprocessed:
     """Frame a stream of time-sorted event ``chunks`` (one frame per ``cfg.dt`` from t = 0),
     crop to ``roi``, pool and count, holding at most one block of 600x600 frames at a time.
-    ``duration_us`` (if known) fixes the number of frames; else it is read off the last event."""
+    ``duration_us`` (if known) fixes the number of frames; else it is read off the last event.
+
+    Memory: the per-frame products (:func:`frame_bytes` each) are checked against the memory
+    budget (:mod:`neuromap.memory`) before they are allocated; an event whose frame index would
+    exceed it is refused with a :class:`UserError` naming the event."""
     from neuromap.frames.binning import FrameStream
 
     roi = _check_roi(roi, sensor_size, cfg)
     x0, y0, w, h = roi
     win = int(round(cfg.dt * 1e6))
     T = None if duration_us is None else n_frames(duration_us, win)
-    stream = FrameStream(sensor_size, win, roi, num_frames=T, block_frames=BLOCK_FRAMES)
-    acc = _Accumulator(cfg)
-    counts = np.zeros(0, dtype=np.int64)
+    out = _Frames(cfg, w, h, source, win)
+    if T is not None:
+        from neuromap import memory
+
+        memory.check(T * out.per_frame, f"{source}: its stored duration of {duration_us} us ({T:,} frames)")
+    stream = FrameStream(sensor_size, win, roi, num_frames=T, block_frames=BLOCK_FRAMES, skip_empty=True)
     n_events, last_t = 0, -1
+    cap_frames = out.max_frames()
     for chunk in chunks:
         if not chunk.size:
             continue
+        t = chunk["t"]
+        last_t = int(t[-1])
+        if T is None and last_t // win >= cap_frames:   # sorted chunks: t[-1] is the latest
+            j = int(np.searchsorted(t, cap_frames * win))
+            out.refuse(int(t[j]) // win + 1, n_events + j, int(t[j]))
         n_events += int(chunk.size)
-        last_t = int(chunk["t"][-1])
+        kmax = last_t // win + 1
+        out.reserve(kmax if T is None else min(kmax, T))
         inside = (chunk["x"] >= x0) & (chunk["x"] < x0 + w) & (chunk["y"] >= y0) & (chunk["y"] < y0 + h)
-        k = chunk["t"][inside] // win
-        if k.size:
-            c = np.bincount(k - int(k[0]))
-            need = int(k[0]) + c.size
-            if need > counts.size:
-                counts = np.pad(counts, (0, need - counts.size))
-            counts[int(k[0]):need] += c
-        for _, frames in stream.push(chunk):
-            acc.add(frames)
+        k = t[inside] // win
+        if T is not None:
+            k = k[k < T]
+        out.count(k)
+        for start, frames in stream.push(chunk):
+            out.put(start, frames)
             if progress is not None:
                 progress(len(frames))
-    for _, frames in stream.finish():
-        acc.add(frames)
+    for start, frames in stream.finish():
+        out.put(start, frames)
     if n_events == 0:
         raise UserError("recording holds no events")
     if T is None:
         T = n_frames(last_t + 1, win)
-    i10 = np.concatenate(acc.i10) if acc.i10 else np.zeros((0, h // cfg.and_block, w // cfg.and_block), bool)
-    body = np.concatenate(acc.body) if acc.body else np.zeros_like(i10)
-    i0_lit = np.concatenate(acc.i0_lit) if acc.i0_lit else np.zeros(0, np.int64)
-    pp = preview_pool(cfg.and_block)
-    preview = (np.concatenate(acc.preview) if acc.preview
-               else np.zeros((0, h // pp, -(-(w // pp) // 8)), np.uint8))
-    if len(i10) < T:  # trailing empty frames the stream never saw
-        pad = T - len(i10)
-        i10 = np.concatenate([i10, np.zeros((pad,) + i10.shape[1:], bool)])
-        body = np.concatenate([body, np.zeros((pad,) + body.shape[1:], bool)])
-        i0_lit = np.concatenate([i0_lit, np.zeros(pad, np.int64)])
-        preview = np.concatenate([preview, np.zeros((pad,) + preview.shape[1:], np.uint8)])
-    events_per_frame = np.zeros(T, dtype=np.int64)
-    events_per_frame[:min(T, counts.size)] = counts[:T]
-    return Preprocessed(i10[:T], body[:T], events_per_frame, i0_lit[:T].astype(np.int64), roi, cfg.dt, n_events,
-                        preview=preview[:T])
+    out.reserve(T)
+    return Preprocessed(out.i10[:T], out.body[:T], out.events[:T], out.i0_lit[:T], roi, cfg.dt, n_events,
+                        preview=out.preview[:T])
 
 
 def _array_chunks(events: np.ndarray, n: int = 1_000_000):
@@ -174,7 +234,8 @@ def preprocess_path(path, cfg: ModelConfig, roi=None, *, chunk_events: int = 1_0
             roi = auto_roi_from_activity(acc.map, st.sensor_size, cfg.roi_size, cfg.and_block)
     with open_stream(path, chunk_events) as st:
         try:
-            pre = preprocess_chunks(st, st.sensor_size, cfg, roi, duration_us=st.duration_us, progress=progress)
+            pre = preprocess_chunks(st, st.sensor_size, cfg, roi, duration_us=st.duration_us, progress=progress,
+                                    source=str(path))
         except UserError as exc:
             msg = str(exc)
             raise UserError(msg if msg.startswith(str(path)) else f"{path}: {msg}") from None

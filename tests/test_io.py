@@ -231,14 +231,26 @@ def test_sensor_defaults_when_file_has_none(tmp_path):
     data = p.read_bytes()
     lines, body, _ = prophesee._header_lines(data, stop_at_end=True)
     p.write_bytes(b"% evt 2.0\n% end\n" + data[body:])
-    r = io.read_recording(p)
-    assert r.sensor_size == (1280, 800) and not r.meta["sensor_from_file"]
+    with pytest.warns(io.SensorWarning, match=r"taking 240x180 from the events \(largest x 55, y 47"):
+        r = io.read_recording(p)
+    # the smallest known sensor holding every event (DAVIS240 for x < 240, y < 180)
+    assert r.sensor_size == (240, 180) and not r.meta["sensor_from_file"]
     np.testing.assert_array_equal(r.events, ev)
     h = tmp_path / "nogeo.h5"
     with h5py.File(h, "w") as f:
         for k in "txyp":
             f[f"events/{k}"] = ev[k]
-    assert io.probe(h)["sensor_size"] == (1280, 800) and not io.probe(h)["sensor_from_file"]
+    with pytest.warns(io.SensorWarning):
+        info = io.probe(h)
+    assert info["sensor_size"] == (240, 180) and info["sensor_source"] == "events"
+    big = ev.copy()
+    big["x"][3], big["y"][4] = 1000, 750
+    io.write_recording(Recording(big, (1280, 800), None), p)
+    p.write_bytes(b"% evt 2.0\n% end\n" + p.read_bytes()[prophesee._header_lines(p.read_bytes(), stop_at_end=True)[1]:])
+    with pytest.warns(io.SensorWarning, match="CeleX-5"):
+        assert io.probe(p)["sensor_size"] == (1280, 800)
+    info = io.probe(p, sensor="2000x1000")   # --sensor overrides
+    assert info["sensor_size"] == (2000, 1000) and info["sensor_source"] == "--sensor"
 
 
 def test_sensor_from_metavision_width_height_attrs(tmp_path):
@@ -702,3 +714,88 @@ def test_hdf5_damage_that_hangs_libhdf5_is_a_user_error(tmp_path, short_timeout)
     if h5py.version.hdf5_version == "2.0.0" and len(a) == 9688:
         assert "no progress for 2 s" in msg
     np.testing.assert_array_equal(io.read_recording(good).events, ev)
+
+
+# ------------------------------------------------------------------ camera geometry, time origin
+#: Header lines as the cameras write them (the two public Prophesee samples of issue 13: an EVT2
+#: file from a Gen3 VGA camera on its FX3 board, an EVT3 file from a Gen4.1 EVK3), without any
+#: geometry line: only the plugin name says which sensor it is.
+GEN3_EVT2_HEADER = (b"% date 2020-09-04 12:37:48\n% evt 2.0\n% firmware_version 3.3.0\n% integrator_name Prophesee\n"
+                    b"% plugin_name hal_plugin_gen3_fx3\n% serial_number 00001066\n% system_ID 28\n% end\n")
+GEN41_EVT3_HEADER = (b"% camera_integrator_name Prophesee\n% date 2021-03-24 15:04:31\n% evt 3.0\n"
+                     b"% generation 4.1\n% integrator_name Prophesee\n% plugin_integrator_name Prophesee\n"
+                     b"% plugin_name hal_plugin_gen41_evk3\n% serial_number 00ca0009\n% system_ID 48\n% end\n")
+#: newer Metavision files state it outright
+EVT3_FORMAT_HEADER = b"% camera_integrator_name Prophesee\n% evt 3.0\n% format EVT3;height=720;width=1280\n% end\n"
+
+
+def _camera_events(n, W, H, t0, span, seed=3):
+    rng = np.random.default_rng(seed)
+    t = np.sort(rng.integers(t0, t0 + span, n))
+    # keep the events away from the sensor's edges, so the data alone could not tell its size
+    return make_events(t, rng.integers(0, W // 2, n), rng.integers(0, H // 2, n), rng.integers(0, 2, n))
+
+
+def test_gen3_evt2_file_reports_the_cameras_sensor(tmp_path):
+    ev = _camera_events(3000, 640, 480, 0, 2_000_000)
+    tmp = _write(tmp_path, Recording(ev, (640, 480), None), ".raw")
+    data = tmp.read_bytes()
+    body = prophesee._header_lines(data, stop_at_end=True)[1]
+    p = tmp_path / "gen3.raw"
+    p.write_bytes(GEN3_EVT2_HEADER + data[body:])
+    info = io.probe(p)
+    assert info["sensor_size"] == (640, 480) and info["sensor_source"] == "file"
+    assert "Gen3 VGA" in info["sensor_note"] and info["n_events"] == 3000
+    np.testing.assert_array_equal(io.read_recording(p).events, ev)
+
+
+def test_gen41_evt3_file_reports_the_cameras_sensor_and_its_span(tmp_path, capsys):
+    # like the public sample: events over 8.8 ms starting 11.7 s after the camera's t = 0
+    ev = _camera_events(5000, 1280, 720, 11_700_000, 8_800)
+    p = tmp_path / "gen41.raw"
+    p.write_bytes(GEN41_EVT3_HEADER + _evt3_words(ev["t"], ev["x"], ev["y"], ev["p"]))
+    info = io.probe(p)
+    assert info["sensor_size"] == (1280, 720) and "Gen4.1 HD" in info["sensor_note"]
+    assert info["duration_s"] > 11.7 and info["span_s"] < 0.0089
+    assert info["span_rate_hz"] == pytest.approx(5000 / (info["span_s"]), rel=1e-9) and info["span_rate_hz"] > 5e5
+    from neuromap.cli import main
+
+    assert main(["info", str(p)]) == 0
+    out = capsys.readouterr().out
+    assert "1280x720 (Gen4.1 HD, named by the header)" in out and "events span 0.00" in out
+    # --t0 first: frames from the first event
+    first = io.probe(p, t0="first")
+    assert first["t_first"] == 0 and first["t_origin_us"] == int(ev["t"][0]) and first["duration_s"] < 0.0089
+    q = tmp_path / "fmt.raw"
+    q.write_bytes(EVT3_FORMAT_HEADER + _evt3_words(ev["t"], ev["x"], ev["y"], ev["p"]))
+    assert io.probe(q)["sensor_size"] == (1280, 720)
+
+
+def test_t0_first_frames_from_the_first_event(tmp_path):
+    from neuromap.frames.binning import iter_frames
+
+    ev = make_events([5_000_000, 5_000_010, 5_050_000], [1, 2, 3], [1, 2, 3], [1, 0, 1])
+    p = _write(tmp_path, Recording(ev, SENSOR, None), ".npz")
+    zero = list(iter_frames(io.iter_chunks(p), SENSOR))
+    first = list(iter_frames(io.iter_chunks(p, t0="first"), SENSOR))
+    assert len(zero) == 127 and len(first) == 2 and first[0][1, 1] and first[1][3, 3]
+    with io.read_options(t0="first"):
+        assert io.read_recording(p).events["t"][0] == 0
+    with pytest.raises(UserError, match="--t0"):
+        io.probe(p, t0="last")
+
+
+def test_sensor_override_and_camera_tables():
+    from neuromap.events.io import cameras
+
+    assert io.parse_sensor("346x260") == (346, 260)
+    with pytest.raises(UserError, match="WIDTHxHEIGHT"):
+        io.parse_sensor("big")
+    assert cameras.from_prophesee_header(["plugin_name hal_plugin_imx636_evk4"])[1] == (1280, 720)
+    assert cameras.from_inivation_name("DVXplorer_DXA00093")[1] == (640, 480)
+    assert cameras.from_inivation_name("DAVIS346_00000499")[1] == (346, 260)
+    assert cameras.smallest_holding(300, 250) == ("DAVIS346", (346, 260))
+    assert cameras.smallest_holding(5000, 10) == (None, (5000, 10))
+    for name, (w, h, source) in cameras.SENSORS.items():
+        assert w > 0 and h > 0 and len(source) > 10, name
+    assert set(cameras.PLUGINS.values()) <= set(cameras.SENSORS)

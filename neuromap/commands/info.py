@@ -27,18 +27,21 @@ def format_info(info: dict) -> str:
     w, h = info["sensor_size"]
     enc = info.get("encoding")
     fmt = info["format"] + (f" ({enc})" if enc and enc != info["format"] else "")
-    sensor = f"{w}x{h}" + ("" if info["sensor_from_file"] else " (not in the file: CeleX-5 default)")
+    src = info.get("sensor_source", "file" if info["sensor_from_file"] else "events")
+    note = info.get("sensor_note")
+    sensor = f"{w}x{h}" + {"file": f" ({note})" if note else "", "--sensor": " (--sensor)",
+                           "events": f" (not in the file; {note or 'from the events'})"}[src]
     rows = [
         ("file", info["path"]),
         ("format", fmt),
         ("sensor", sensor),
-        ("duration", f"{info['duration_s']:.6g} s"),
+        ("duration", f"{info['duration_s']:.6g} s from t = 0; events span {info['span_s']:.6g} s"),
         ("events", f"{info['n_events']:,}"),
-        ("rate", _rate(info["rate_hz"])),
+        ("rate", f"{_rate(info['rate_hz'])} from t = 0; {_rate(info['span_rate_hz'])} over the span"),
         ("first/last", f"{info['t_first']:,} / {info['t_last']:,} us"),
     ]
     if "t_origin_us" in info:
-        rows.append(("time origin", f"{info['t_origin_us']:,} us (wall clock; subtracted)"))
+        rows.append(("time origin", f"{info['t_origin_us']:,} us (subtracted: wall clock or --t0 first)"))
     return "\n".join(f"{k:<11} {v}" for k, v in rows)
 
 

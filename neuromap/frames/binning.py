@@ -249,6 +249,9 @@ def bin_events_numpy(events: np.ndarray, sensor_size: tuple[int, int], window_us
     t = events["t"].astype(np.int64)
     if num_frames is None:
         num_frames = max(int(t.max() // win) + 1, 0) if t.size else 0
+    from neuromap import memory
+
+    memory.check(int(num_frames) * w * h + 40 * t.size, f"a stack of {int(num_frames):,} frames of {w}x{h}")
     out = np.zeros((int(num_frames), h, w), dtype=bool)
     if not t.size:
         return out
@@ -287,6 +290,9 @@ def bin_events(events: np.ndarray, sensor_size: tuple[int, int], window_us: int 
     if nf < 0:
         raise UserError(f"number of frames must be >= 0, got {num_frames}")
     fs = w * h
+    from neuromap import memory
+
+    memory.check(nf * fs, f"a stack of {nf:,} frames of {w}x{h}")
     flat = _zeros(nf * fs + _SINK)
     out = flat[: nf * fs].reshape(nf, h, w)
     if n == 0 or fs == 0 or (nf == 0 and not auto):
@@ -310,6 +316,7 @@ def bin_events(events: np.ndarray, sensor_size: tuple[int, int], window_us: int 
     if not ok:  # not time-sorted: frame in any order
         if auto:
             nf2 = max(int(t.max() // win) + 1, 0)
+            memory.check(nf2 * fs, f"a stack of {nf2:,} frames of {w}x{h}")
             if nf2 != nf:
                 nf = nf2
                 flat = _zeros(nf * fs + _SINK)
@@ -335,7 +342,8 @@ class FrameStream:
     if asked): empty frames for gaps included, frame k covering ``[k*window_us, (k+1)*window_us)``.
 
     A frame is emitted as soon as an event of a later frame arrives (so the last frame of a chunk
-    waits for the next chunk). Memory: at most ``block_frames`` frames are pending; a block never
+    waits for the next chunk). With ``skip_empty=True`` the empty frames of a gap past the pending
+    ones are not emitted (the next block's ``start`` jumps over them), so gaps cost nothing. Memory: at most ``block_frames`` frames are pending; a block never
     exceeds ``block_frames`` frames (gaps are emitted as blocks of empty frames). An event earlier
     than an emitted frame raises :class:`UserError` (time went backwards); order within the pending
     frames does not matter.
@@ -344,7 +352,7 @@ class FrameStream:
     def __init__(self, sensor_size: tuple[int, int], window_us: int = 40_000,
                  roi: tuple[int, int, int, int] | None = None, *, num_frames: int | None = None,
                  pool: int | None = None, pool_op: str = "and", block_frames: int = 32,
-                 source: str = "events"):
+                 source: str = "events", skip_empty: bool = False):
         self.window_us = _check_window(window_us)
         self.roi = _check_region(sensor_size, roi)
         self.num_frames = None if num_frames is None else int(num_frames)
@@ -358,8 +366,12 @@ class FrameStream:
         self.pool_op = pool_op
         self.block_frames = max(1, int(block_frames))
         self.source = source
+        self.skip_empty = bool(skip_empty)
         _, _, w, h = self.roi
         self._fs = w * h
+        from neuromap import memory
+
+        memory.check(2 * self.block_frames * self._fs, f"{source}: a block of {self.block_frames} frames of {w}x{h}")
         self._flat = np.zeros(self.block_frames * self._fs + _SINK, dtype=bool)
         self._kbase = 0             # index of the first pending frame
         self._last = np.zeros(1, dtype=np.int64)
@@ -409,8 +421,13 @@ class FrameStream:
         self._emit_empty(k, blocks)
 
     def _emit_empty(self, upto: int, blocks: list) -> None:
-        """Emit empty frames from the (empty) pending base up to frame ``upto`` (exclusive)."""
+        """Emit empty frames from the (empty) pending base up to frame ``upto`` (exclusive); with
+        ``skip_empty`` they are only counted (a gap costs nothing)."""
         _, _, w, h = self.roi
+        if self.skip_empty and upto > self._kbase:
+            self.n_emitted += upto - self._kbase
+            self._kbase = upto
+            return
         while self._kbase < upto:
             n = min(self.block_frames, upto - self._kbase)
             z = np.zeros((n, h, w), dtype=bool)

@@ -141,6 +141,9 @@ def activity_map(data, sensor_size, window_us: int = 40_000) -> np.ndarray:
         if int(window_us) <= 0:
             raise UserError(f"frame window must be positive, got {window_us}")
         ev = np.ascontiguousarray(data)
+        from neuromap import memory
+
+        memory.check(16 * W * H, f"the activity map of a {W}x{H} sensor")
         if _nb is not None:
             last = np.full(W * H, -1, dtype=np.int64)
             count = np.zeros(W * H, dtype=np.int64)
@@ -177,6 +180,10 @@ class ActivityAccumulator:
     def __init__(self, sensor_size, window_us: int = 40_000):
         self.W, self.H = _sensor(sensor_size)
         self.window_us = int(window_us)
+        from neuromap import memory
+
+        # the two counters, and auto_roi_from_activity's float copies of the map
+        memory.check(40 * self.W * self.H, f"the activity map of a {self.W}x{self.H} sensor")
         self._last = np.full(self.W * self.H, -1, dtype=np.int64)
         self._count = np.zeros(self.W * self.H, dtype=np.int64)
 

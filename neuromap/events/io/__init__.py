@@ -55,7 +55,10 @@ shifted so that the first event is at t = 0, and the shift is kept in ``meta["t_
 """
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import os
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterable, Iterator, Optional
@@ -68,6 +71,9 @@ from neuromap.atomic import atomic_path
 
 #: First timestamps at or above this are taken as wall-clock time and shifted to start at 0.
 EPOCH_SHIFT_US = 2 ** 40
+#: No recording spans this long (2**40 us = 12.7 days) from its time origin: a later timestamp is
+#: a corrupt value and is refused (naming the event) before anything is sized by it.
+MAX_SPAN_US = 2 ** 40
 #: Default number of events per chunk for :func:`iter_chunks`.
 DEFAULT_CHUNK_EVENTS = 1_000_000
 #: How many bytes of a file's start are handed to the format sniffers.
@@ -209,28 +215,134 @@ def describe(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
+# ------------------------------------------------------------------------------ read options
+class SensorWarning(UserWarning):
+    """The file does not give its sensor size; it was taken from the events."""
+
+
+@dataclass(frozen=True)
+class ReadOptions:
+    """How recordings are read where the caller does not say: ``sensor`` (``--sensor WxH``)
+    overrides the file's geometry; ``t0`` is ``"zero"`` (frames from t = 0, the contract) or
+    ``"first"`` (``--t0 first``: every timestamp is shifted so that the first event is at 0)."""
+
+    sensor: Optional[tuple[int, int]] = None
+    t0: str = "zero"
+
+
+_OPTIONS: contextvars.ContextVar = contextvars.ContextVar("neuromap_read_options", default=ReadOptions())
+
+
+def parse_sensor(text, *, flag: str = "--sensor") -> tuple[int, int]:
+    """``'640x480'`` -> (640, 480), checked like a file's sensor size."""
+    if isinstance(text, (tuple, list)):
+        return _check_sensor(text, flag)
+    parts = str(text).lower().replace(",", "x").split("x")
+    if len(parts) != 2 or not all(p.strip().isdigit() for p in parts):
+        raise UserError(f"{flag}: expected WIDTHxHEIGHT such as 640x480, got {text!r}")
+    return _check_sensor((int(parts[0]), int(parts[1])), flag)
+
+
+def _check_t0(t0) -> str:
+    if t0 not in ("zero", "first"):
+        raise UserError(f"--t0: expected 'zero' (frames from t = 0) or 'first' (from the first event), got {t0!r}")
+    return t0
+
+
+@contextlib.contextmanager
+def read_options(sensor=None, t0: str = "zero"):
+    """Within the block, recordings are read with these :class:`ReadOptions` by default (the
+    command line sets them from ``--sensor`` and ``--t0``)."""
+    opts = ReadOptions(None if sensor is None else parse_sensor(sensor), _check_t0(t0))
+    token = _OPTIONS.set(opts)
+    try:
+        yield opts
+    finally:
+        _OPTIONS.reset(token)
+
+
+def _span_error(path, index: int, t: int) -> UserError:
+    days = t / 86_400e6
+    when = f"{days / 365.25:,.0f} years" if days > 3 * 365.25 else f"{days:,.1f} days"
+    return UserError(f"{path}: event {index} has timestamp {t} us, {when} after the time origin: no recording "
+                     f"spans 2**40 us (12.7 days), so the timestamp is corrupt (for a recording that starts "
+                     f"late, frame from its first event with --t0 first)")
+
+
+def _scan_extent(src: Source, path) -> tuple[int, int, int]:
+    """(largest x, largest y, events) of a source, streamed (for a sensor size from the data)."""
+    mx = my = -1
+    n = 0
+    with reworded(path, src.format):
+        try:
+            for raw in src.chunks(DEFAULT_CHUNK_EVENTS):
+                if raw.size:
+                    mx = max(mx, int(raw["x"].max()))
+                    my = max(my, int(raw["y"].max()))
+                    n += raw.size
+        finally:
+            src.close()
+    return mx, my, n
+
+
 # ---------------------------------------------------------------------------------- streaming
 class EventStream:
     """A recording read chunk by chunk: ``sensor_size``, ``format``, ``meta`` and the stored
     ``duration_us`` (None if the file stores none; after iteration it holds the duration the
-    recording has: the stored one or last timestamp + 1). Iterate once for validated chunks."""
+    recording has: the stored one or last timestamp + 1). Iterate once for validated chunks.
 
-    def __init__(self, path, chunk_events: int = DEFAULT_CHUNK_EVENTS, *, allow_empty: bool = False):
+    ``sensor`` (W, H) overrides the file's geometry; a file that gives none gets the smallest
+    known sensor that holds its events (one extra pass; a :class:`SensorWarning` says so).
+    ``t0="first"`` shifts every timestamp so that the first event is at 0 (the shift is kept in
+    ``meta["t_origin_us"]``). Both default to the :func:`read_options` in force.
+    ``sensor_source`` says where the sensor size came from ("file", "--sensor" or "events")."""
+
+    def __init__(self, path, chunk_events: int = DEFAULT_CHUNK_EVENTS, *, allow_empty: bool = False,
+                 sensor=None, t0: Optional[str] = None):
         chunk_events = int(chunk_events)
         if chunk_events < 1:
             raise UserError(f"chunk_events must be >= 1, got {chunk_events}")
+        opts = _OPTIONS.get()
+        sensor = opts.sensor if sensor is None else parse_sensor(sensor)
+        self.t0 = _check_t0(opts.t0 if t0 is None else t0)
         self.path = Path(path)
         self._fmt, self._src = _open_source(self.path)
         self.format = self._fmt.name
+        self.sensor_source = "file" if self._src.sensor_from_file else "events"
+        if sensor is not None:
+            self._src.sensor_size = sensor
+            self.sensor_source = "--sensor"
+        elif not self._src.sensor_from_file:
+            self._sensor_from_events()
         self.sensor_size = self._src.sensor_size
         self.duration_us = self._src.duration_us
+        if self.duration_us is not None and self.t0 == "zero" and self.duration_us > MAX_SPAN_US:
+            self._src.close()
+            raise UserError(f"{self.path}: stored duration {self.duration_us} us is longer than any recording "
+                            f"(2**40 us = 12.7 days); the file is damaged")
         self.meta = dict(self._src.meta)
+        self.meta["sensor_source"] = self.sensor_source
         self.chunk_events = chunk_events
         self.allow_empty = allow_empty
         self.n_events = 0
         self.t_first: Optional[int] = None
         self.t_last: Optional[int] = None
         self._used = False
+
+    def _sensor_from_events(self) -> None:
+        from neuromap.events.io import cameras
+
+        mx, my, n = _scan_extent(self._src, self.path)
+        self._fmt, self._src = _open_source(self.path)
+        if n == 0:
+            return
+        name, size = cameras.smallest_holding(mx + 1, my + 1)
+        self._src.sensor_size = _check_sensor(size, str(self.path))
+        what = f"the smallest known sensor ({name})" if name else "their extent"
+        note = (f"{self.path}: the file does not give its sensor size; taking {size[0]}x{size[1]} from the "
+                f"events (largest x {mx}, y {my}: {what}); give --sensor WxH if the camera differs")
+        self._src.meta["sensor_note"] = f"from the events: {what}"
+        warnings.warn(note, SensorWarning, stacklevel=3)
 
     def __iter__(self) -> Iterator[np.ndarray]:
         if self._used:
@@ -265,14 +377,19 @@ class EventStream:
                     t = raw["t"]
                     if last_t is None:
                         first = int(t[0])
-                        if src.duration_us is None and first >= EPOCH_SHIFT_US:
+                        if first > 0 and (self.t0 == "first" or (src.duration_us is None and first >= EPOCH_SHIFT_US)):
                             shift = first
                             self.meta["t_origin_us"] = shift
+                            if self.duration_us is not None:
+                                self.duration_us -= shift
                     if shift:
                         raw = raw.copy()
                         raw["t"] -= shift
                         t = raw["t"]
                     _check_chunk(raw, self.n_events, last_t, W, H, path, src.max_gap_us)
+                    if int(t[-1]) >= MAX_SPAN_US:   # sorted: t[-1] is the latest
+                        j = int(np.searchsorted(t, MAX_SPAN_US))
+                        raise _span_error(path, self.n_events + j, int(t[j]) + shift)
                     if last_t is None:
                         self.t_first = int(t[0])
                     last_t = int(t[-1])
@@ -371,42 +488,54 @@ def _check_count(path, stored, found) -> None:
 
 
 def open_stream(path: str | os.PathLike, chunk_events: int = DEFAULT_CHUNK_EVENTS, *,
-                allow_empty: bool = False) -> EventStream:
+                allow_empty: bool = False, sensor=None, t0: Optional[str] = None) -> EventStream:
     """Open ``path`` for chunked reading; see :class:`EventStream`."""
-    return EventStream(path, chunk_events, allow_empty=allow_empty)
+    return EventStream(path, chunk_events, allow_empty=allow_empty, sensor=sensor, t0=t0)
 
 
 def iter_chunks(path: str | os.PathLike, chunk_events: int = DEFAULT_CHUNK_EVENTS, *,
-                allow_empty: bool = False) -> Iterator[np.ndarray]:
+                allow_empty: bool = False, sensor=None, t0: Optional[str] = None) -> Iterator[np.ndarray]:
     """Validated, time-sorted EVENT_DTYPE chunks of ``path``: each exactly ``chunk_events`` long
     except the last. Memory stays bounded by a few chunks whatever the file size. Raises
     :class:`UserError` (when the file is opened, or while iterating) on any problem."""
-    return iter(EventStream(path, chunk_events, allow_empty=allow_empty))
+    return iter(EventStream(path, chunk_events, allow_empty=allow_empty, sensor=sensor, t0=t0))
 
 
-def read_recording(path: str | os.PathLike, *, allow_empty: bool = False) -> Recording:
-    """Read a recording by extension; validate it; raise UserError on any problem."""
-    stream = EventStream(path, DEFAULT_CHUNK_EVENTS, allow_empty=allow_empty)
-    parts = list(stream)
+def read_recording(path: str | os.PathLike, *, allow_empty: bool = False, sensor=None,
+                   t0: Optional[str] = None) -> Recording:
+    """Read a recording by extension; validate it; raise UserError on any problem (also when the
+    whole recording would not fit the memory budget, :mod:`neuromap.memory`)."""
+    from neuromap import memory
+
+    stream = EventStream(path, DEFAULT_CHUNK_EVENTS, allow_empty=allow_empty, sensor=sensor, t0=t0)
+    parts, n = [], 0
+    for part in stream:
+        n += part.size
+        memory.check(2 * n * EVENT_DTYPE.itemsize, f"{path}: reading the whole recording ({n:,} events so far)")
+        parts.append(part)
     events = np.concatenate(parts) if len(parts) > 1 else (parts[0] if parts else np.empty(0, EVENT_DTYPE))
+    del parts
     meta = dict(stream.meta)
-    meta["sensor_from_file"] = stream._src.sensor_from_file
+    meta["sensor_from_file"] = stream.sensor_source == "file"
     rec = Recording(events, stream.sensor_size, stream.duration_us, meta=meta)
     return rec.validate(allow_empty=allow_empty)
 
 
-def probe(path: str | os.PathLike, *, check: bool = False) -> dict:
+def probe(path: str | os.PathLike, *, check: bool = False, sensor=None, t0: Optional[str] = None) -> dict:
     """What a recording holds, without loading it: a dict with ``path``, ``format``,
     ``encoding`` (layout / EVT version where it applies), ``sensor_size`` (W, H),
-    ``sensor_from_file``, ``n_events``, ``t_first``, ``t_last`` (us), ``duration_us`` (from t = 0),
-    ``duration_s``, ``rate_hz`` (events per second of duration), ``file_bytes`` and ``streamed``.
+    ``sensor_from_file``, ``sensor_source`` ("file", "--sensor" or "events") and ``sensor_note``
+    (how the file gives it, where that is not plain), ``n_events``, ``t_first``, ``t_last`` (us),
+    ``duration_us`` (from t = 0), ``duration_s``, ``rate_hz`` (events per second of duration),
+    ``span_s`` and ``span_rate_hz`` (from the first to the last event), ``file_bytes`` and
+    ``streamed``.
 
     Formats whose header or layout gives the count (npz, HDF5) are answered from that and from the
     first and last events; the others are decoded chunk by chunk (bounded memory), and then every
     event is validated too (``streamed`` True). ``check=True`` streams and validates every format.
     Raises UserError on a malformed file or one with no events."""
     path = Path(path)
-    stream = EventStream(path, DEFAULT_CHUNK_EVENTS)
+    stream = EventStream(path, DEFAULT_CHUNK_EVENTS, sensor=sensor, t0=t0)
     src = stream._src
     info = None
     if src.quick is not None and not check:
@@ -419,44 +548,55 @@ def probe(path: str | os.PathLike, *, check: bool = False) -> dict:
         if info is not None:
             src.close()
     if info is not None:
-        n, t0, t1 = int(info["n_events"]), info.get("t_first"), info.get("t_last")
+        n, t0_, t1 = int(info["n_events"]), info.get("t_first"), info.get("t_last")
         _check_count(path, src.n_events_stored, n)
         if n == 0:
             raise UserError(f"{path}: recording holds no events")
         shift = 0
-        if stream.duration_us is None and t0 is not None and t0 >= EPOCH_SHIFT_US:
-            shift = int(t0)
+        duration = stream.duration_us
+        if t0_ is not None and int(t0_) > 0 and (stream.t0 == "first" or (duration is None and t0_ >= EPOCH_SHIFT_US)):
+            shift = int(t0_)
             stream.meta["t_origin_us"] = shift
-        t0, t1 = int(t0) - shift, int(t1) - shift
-        if t0 < 0:
-            raise UserError(f"{path}: negative timestamp {t0} us (event 0)")
-        if t1 < t0:
-            raise UserError(f"{path}: timestamps decrease (first {t0} us, last {t1} us); neuromap needs "
+            if duration is not None:
+                duration -= shift
+        t0_, t1 = int(t0_) - shift, int(t1) - shift
+        if t0_ < 0:
+            raise UserError(f"{path}: negative timestamp {t0_} us (event 0)")
+        if t1 < t0_:
+            raise UserError(f"{path}: timestamps decrease (first {t0_} us, last {t1} us); neuromap needs "
                             f"time-sorted recordings")
-        duration = stream.duration_us if stream.duration_us is not None else t1 + 1
+        if t1 >= MAX_SPAN_US:
+            raise _span_error(path, n - 1, t1 + shift)
+        duration = duration if duration is not None else t1 + 1
         if duration <= t1:
             raise UserError(f"{path}: stored duration {duration} us ends before the last event at {t1} us")
         streamed = False
     else:
         for _ in stream:
             pass
-        n, t0, t1, duration = stream.n_events, stream.t_first, stream.t_last, stream.duration_us
+        n, t0_, t1, duration = stream.n_events, stream.t_first, stream.t_last, stream.duration_us
         streamed = True
+    span = int(t1) - int(t0_)
     out = {
         "path": str(path),
         "format": stream.format,
         "encoding": stream.meta.get("encoding", stream.format),
         "sensor_size": tuple(stream.sensor_size),
-        "sensor_from_file": bool(src.sensor_from_file),
+        "sensor_from_file": stream.sensor_source == "file",
+        "sensor_source": stream.sensor_source,
         "n_events": int(n),
-        "t_first": int(t0),
+        "t_first": int(t0_),
         "t_last": int(t1),
         "duration_us": int(duration),
         "duration_s": int(duration) / 1e6,
         "rate_hz": (int(n) / (int(duration) / 1e6)) if duration else 0.0,
+        "span_s": span / 1e6,
+        "span_rate_hz": (int(n) / (span / 1e6)) if span > 0 else 0.0,
         "file_bytes": path.stat().st_size,
         "streamed": streamed,
     }
+    if stream.meta.get("sensor_note"):
+        out["sensor_note"] = stream.meta["sensor_note"]
     if "t_origin_us" in stream.meta:
         out["t_origin_us"] = int(stream.meta["t_origin_us"])
     return out
@@ -532,11 +672,6 @@ def to_events(t, x, y, p, *, source: str) -> np.ndarray:
     out["y"] = cols[2]
     out["p"] = cols[3] if pmin >= 0 else (cols[3] > 0)
     return out
-
-
-def default_sensor() -> tuple[int, int]:
-    """The sensor assumed when a file carries none: the CeleX-5's 1280x800."""
-    return CELEX5_SENSOR
 
 
 _loaded = False

@@ -2,7 +2,8 @@
 
 Reading: the ``aedat`` Rust decoder runs in a sandboxed child process (it can abort the process on
 damaged files, see :mod:`neuromap.events.io._worker`). The first event stream of the file is read (its
-packets in file order); its ``width``/``height`` from the stream info give the sensor size. A
+packets in file order); its ``width``/``height`` from the stream info give the sensor size (else
+the camera its ``source`` names, :mod:`neuromap.events.io.cameras`, else the events). A
 ``neuromapDurationUs`` attribute in the stream's info node (written by :func:`write`) restores the
 recording's duration, and ``neuromapEvents`` (the event count) reveals a file cut at a packet
 boundary.
@@ -20,7 +21,7 @@ from pathlib import Path
 from neuromap.errors import UserError
 from neuromap.events import CELEX5_SENSOR, Recording
 from neuromap.events.io import DEFAULT_CHUNK_EVENTS, Format, Source, register
-from neuromap.events.io import _sandbox
+from neuromap.events.io import _sandbox, cameras
 
 MAGIC = b"#!AER-DAT4.0\r\n"
 def _attr_re(key: str):
@@ -140,10 +141,15 @@ def open_aedat4(path: Path) -> Source:
         raise UserError(f"{path}: the AEDAT4 file has no event stream (streams: "
                         f"{', '.join(sorted({v.get('type', '?') for v in streams.values()})) or 'none'})")
     sid, info = min(events)
+    meta = {"source": str(path), "encoding": "aedat4", "stream_id": sid}
     try:
         sensor, from_file = (int(info["width"]), int(info["height"])), True
     except (KeyError, TypeError, ValueError):
         sensor, from_file = CELEX5_SENSOR, False
+        cam = cameras.from_inivation_name(info.get("source", "")) if isinstance(info, dict) else None
+        if cam is not None:   # no resolution, but the camera's name (DVXplorer_..., DAVIS346_...)
+            sensor, from_file = cam[1], True
+            meta["sensor_note"] = f"{cam[0]}, named by the stream's source"
     duration, count = _stored(path)
 
     def chunks(n: int):
@@ -152,7 +158,7 @@ def open_aedat4(path: Path) -> Source:
                 yield item
 
     return Source("aedat4", path, sensor, chunks, sensor_from_file=from_file, duration_us=duration,
-                  meta={"source": str(path), "encoding": "aedat4", "stream_id": sid}, close=gen.close,
+                  meta=meta, close=gen.close,
                   n_events_stored=count)
 
 

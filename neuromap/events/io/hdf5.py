@@ -141,6 +141,8 @@ class _Layout:
                                 f"{sorted({s[0] for s in shapes.values()})}")
             self.n = int(shapes["t"][0])
         self.path = path
+        for ds in self.datasets():
+            _check_stored(ds, self.n, path)
 
     def datasets(self):
         return [self.table] if self.table is not None else list(self.columns.values())
@@ -153,6 +155,23 @@ class _Layout:
             return to_events(*(self.columns[k][i0:i1] for k in FIELDS), source=str(self.path))
         except OSError as exc:
             raise UserError(f"{self.path}: cannot read the events ({_read_problem(self, exc)})") from None
+
+
+def _check_stored(ds, n: int, path) -> None:
+    """Refuse a dataset that declares more rows than it stores (HDF5 reads unwritten rows as the
+    fill value, so a header claiming billions of events would otherwise stream billions of zeros)."""
+    if n == 0:
+        return
+    try:
+        if ds.chunks is None:
+            rows = ds.id.get_storage_size() // max(ds.dtype.itemsize, 1)
+        else:
+            rows = ds.id.get_num_chunks() * int(ds.chunks[0])
+    except Exception:   # a layout h5py cannot describe (external storage...): reading will tell
+        return
+    if rows < n:
+        raise UserError(f"{path}: dataset {ds.name} declares {n:,} events but stores data for at most {rows:,}: "
+                        f"the file is damaged or its header lies")
 
 
 def _read_problem(layout: _Layout, exc: OSError) -> str:

@@ -4,7 +4,10 @@ bool, 0/1 or -1/+1), optional ``sensor_size`` = [width, height] and ``duration_u
 Chunked reading streams the four ``.npy`` members of the zip side by side (the npy header is read
 with :mod:`numpy.lib.format`, then ``chunk`` elements at a time), so a compressed or stored npz of
 any size is read in bounded memory; :func:`numpy.load` is not used for the event arrays because
-it inflates a whole member at once. Without ``sensor_size`` the CeleX-5's 1280x800 is assumed.
+it inflates a whole member at once. Without ``sensor_size`` the sensor is taken from the events
+(:class:`neuromap.events.io.EventStream`). Before anything is inflated, each member's npy header
+must agree with the size the zip directory gives it, and no member may claim to inflate more than
+:data:`MAX_RATIO`:1 (a zip bomb).
 """
 from __future__ import annotations
 
@@ -19,6 +22,9 @@ from neuromap.events.io import Format, Source, register, to_events
 
 FIELDS = ("t", "x", "y", "p")
 _MAX_HEADER = 1 << 16
+#: deflate cannot compress more than 1032:1; a member claiming more is a zip bomb (nested or
+#: overlapping data, or another codec pushed to an extreme) and is refused before it is inflated.
+MAX_RATIO = 1100
 
 
 def sniff(head: bytes) -> bool:
@@ -30,7 +36,9 @@ class _Member:
 
     def __init__(self, zf: zipfile.ZipFile, name: str, path: Path):
         self.name = name
-        self.f = zf.open(name + ".npy")
+        info = zf.getinfo(name + ".npy")
+        _check_ratio(info, path)
+        self.f = zf.open(info)
         try:
             version = np.lib.format.read_magic(self.f)
             if version == (1, 0):
@@ -50,6 +58,13 @@ class _Member:
             raise UserError(f"{path}: array {name!r} must hold numbers, got dtype {dtype}")
         self.shape, self.dtype = shape, dtype
         self.path = path
+        # the npy header's shape must match what the zip directory says the member holds
+        claimed = int(np.prod(shape, dtype=object)) * dtype.itemsize
+        held = info.file_size - self.f.tell()
+        if claimed != held:
+            self.f.close()
+            raise UserError(f"{path}: array {name!r} claims shape {tuple(shape)} ({claimed:,} bytes) but its member "
+                            f"holds {held:,} bytes: the file is damaged")
 
     def read(self, n: int) -> np.ndarray:
         want = n * self.dtype.itemsize
@@ -71,12 +86,21 @@ class _Member:
             pass
 
 
+def _check_ratio(info: zipfile.ZipInfo, path: Path) -> None:
+    if info.file_size > MAX_RATIO * max(info.compress_size, 1) and info.file_size > (1 << 20):
+        raise UserError(f"{path}: member {info.filename} inflates {info.compress_size:,} bytes to "
+                        f"{info.file_size:,} (more than {MAX_RATIO}:1, beyond what deflate can do): a zip bomb, "
+                        f"refused")
+
+
 def _small(zf: zipfile.ZipFile, name: str, path: Path):
-    with zf.open(name + ".npy") as f:
-        arr = np.lib.format.read_array(f, allow_pickle=False, max_header_size=_MAX_HEADER)
-    if arr.dtype.kind not in "biuf" or arr.size > 16:
-        raise UserError(f"{path}: {name} must be a small numeric array")
-    return arr
+    m = _Member(zf, name, path)
+    try:
+        if m.dtype.kind not in "biuf" or int(np.prod(m.shape, dtype=object)) > 16:
+            raise UserError(f"{path}: {name} must be a small numeric array")
+        return m.read(int(np.prod(m.shape, dtype=object))).reshape(m.shape)
+    finally:
+        m.close()
 
 
 def _describe(zf: zipfile.ZipFile, path: Path):

@@ -8,7 +8,9 @@ the same test file right.)
 Both start with text header lines beginning with ``%``; neuromap reads those itself to confirm the
 format, pick the RAW encoding (``% evt 2.0`` / ``% evt 3.0`` / ``% format EVT3;...``), and take the
 sensor size (``% geometry WxH``, ``% format ...;height=H;width=W``, or DAT's ``% Width`` and
-``% Height``); without one the CeleX-5's 1280x800 is assumed. Before the decoder sees a file, the
+``% Height``), else from the camera the header names (``% plugin_name hal_plugin_gen3_fx3``,
+``% generation 4.1``: the table in :mod:`neuromap.events.io.cameras`), else from the events (with a
+warning). Before the decoder sees a file, the
 header must be complete (a header line without a newline makes expelliarmus 1.1 loop forever), a
 DAT file must announce 8-byte CD events and hold whole events, and a RAW file whole words.
 
@@ -32,7 +34,7 @@ from pathlib import Path
 from neuromap.errors import UserError
 from neuromap.events import CELEX5_SENSOR, Recording
 from neuromap.events.io import Format, Source, register
-from neuromap.events.io import _sandbox
+from neuromap.events.io import _sandbox, cameras
 
 HEADER_LIMIT = 1 << 16
 _ENCODINGS = {"2.0": "evt2", "3.0": "evt3", "evt2": "evt2", "evt3": "evt3", "2": "evt2", "3": "evt3"}
@@ -146,6 +148,12 @@ def _open(path: Path, raw: bool) -> Source:
                                 f"number of 8-byte events)")
         max_gap = 2 ** 31
     geometry = _geometry(lines)
+    meta = {"source": str(path), "encoding": enc}
+    if geometry is None:   # older cameras name their plugin / sensor generation instead
+        cam = cameras.from_prophesee_header(lines)
+        if cam is not None:
+            geometry = cam[1]
+            meta["sensor_note"] = f"{cam[0]}, named by the header"
     sensor = geometry or CELEX5_SENSOR
     label = enc.upper() if raw else "DAT"
 
@@ -154,7 +162,7 @@ def _open(path: Path, raw: bool) -> Source:
                     if not isinstance(a, dict))
 
     return Source(fmt, path, sensor, chunks, sensor_from_file=geometry is not None,
-                  duration_us=_stored(lines, "duration_us"), meta={"source": str(path), "encoding": enc},
+                  duration_us=_stored(lines, "duration_us"), meta=meta,
                   max_gap_us=max_gap, n_events_stored=_stored(lines, "events"))
 
 

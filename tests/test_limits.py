@@ -1,0 +1,158 @@
+"""Bounded memory whatever the input (issue 13, item 1): every command, run in a child process
+under a 2 GiB address-space limit (RLIMIT_AS), ends crafted hostile inputs with exit 2 and one
+``error:`` line, and still runs a normal recording under the same limit; the memory budget
+(--max-memory) and the span limit in unit tests."""
+import json
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import nm_crafted
+from neuromap import memory
+from neuromap.cli import main
+from neuromap.errors import UserError
+from neuromap.events import EVENT_DTYPE
+
+LIMIT = 2 << 30
+
+#: Runs each command line of argv[1] (JSON) through neuromap.cli.main under RLIMIT_AS, prints
+#: [[rc, stderr], ...] as JSON. One interpreter for many commands keeps the test fast.
+CHILD = textwrap.dedent(f"""
+    import contextlib, io, json, resource, sys
+    resource.setrlimit(resource.RLIMIT_AS, ({LIMIT}, {LIMIT}))
+    from neuromap.cli import main
+    out = []
+    for argv in json.loads(sys.argv[1]):
+        err = io.StringIO()
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            try:
+                rc = main(argv)
+            except BaseException as exc:   # anything escaping main is a failure of the contract
+                rc = "escaped " + type(exc).__name__ + ": " + str(exc)[:200]
+        out.append([rc, err.getvalue()])
+    print(json.dumps(out))
+""")
+
+
+def _commands(rec: Path, model: Path, out: Path):
+    return [
+        ["info", str(rec)],
+        ["info", "--check", str(rec)],
+        ["train", str(rec), "--out", str(out / "train"), "--roi", "auto", "--quiet", "--max-loops", "1"],
+        ["imitate", str(rec), "--model", str(model), "--out", str(out / "imitate")],
+        ["validate", str(rec), "--model", str(model), "--out", str(out / "validate"), "--backends", "numpy,brian2",
+         "--no-loihi-check"],
+        ["synth", str(out / "recut.npz"), "--gait", "tripod", "--recut-from", str(rec)],
+    ]
+
+
+def _run_child(argvs, timeout=900):
+    r = subprocess.run([sys.executable, "-c", CHILD, json.dumps(argvs)], capture_output=True, text=True,
+                       timeout=timeout)
+    assert r.returncode == 0, f"child died (rc {r.returncode}): {r.stderr[-2000:]}"
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+@pytest.fixture(scope="module")
+def crafted(tmp_path_factory):
+    d = tmp_path_factory.mktemp("crafted")
+    return {name: (make(d), rcs) for name, (make, rcs) in nm_crafted.CASES.items()}
+
+
+def test_every_command_refuses_crafted_inputs_within_2gib(crafted, trained_model, tmp_path):
+    argvs, expect = [], []
+    for name, (path, rcs) in crafted.items():
+        out = tmp_path / name
+        for argv in _commands(path, trained_model, out):
+            argvs.append(argv)
+            cmd = argv[0] + (" --check" if "--check" in argv else "")
+            want = rcs.get(cmd, 2)
+            expect.append((name, cmd, want, out))
+    results = _run_child(argvs)
+    bad = []
+    for (name, cmd, rc_want, out), (rc, err) in zip(expect, results):
+        errors = [ln for ln in err.splitlines() if ln.startswith("error:")]
+        ok = rc == rc_want and "Traceback" not in err and (rc == 0 or len(errors) == 1)
+        if not ok:
+            bad.append(f"{name} / {cmd}: rc {rc} (want {rc_want}): {err.strip()[-300:]}")
+    assert not bad, "\n".join(bad)
+    for name, (_, rcs) in crafted.items():   # nothing written or half-written by a refused command
+        out = tmp_path / name
+        leftovers = sorted(p.name for p in out.iterdir() if rcs.get(p.name, 2) == 2) if out.exists() else []
+        assert leftovers == [], f"{name}: left {leftovers}"
+    # the issue's case names the event
+    i = [k for k, e in enumerate(expect) if e[0] == "span_2e61" and e[1] == "train"][0]
+    assert "event 199999" in results[i][1] and "2305843009213693952" in results[i][1]
+
+
+def test_a_normal_recording_runs_under_the_same_limit(demo_recordings, trained_model, tmp_path):
+    """The control: the 2 GiB limit is not what makes the crafted cases fail."""
+    argvs = _commands(demo_recordings["train"], trained_model, tmp_path)
+    argvs[-1] = ["synth", str(tmp_path / "recut.npz"), "--gait", "tripod", "--recut-from", str(demo_recordings["train"])]
+    for argv, (rc, err) in zip(argvs, _run_child(argvs)):
+        assert rc == 0, f"{argv[0]}: rc {rc}: {err[-500:]}"
+    assert (tmp_path / "imitate" / "spikes.csv").is_file() and (tmp_path / "validate" / "crossval.json").is_file()
+
+
+def test_max_memory_bounds_a_command(demo_recordings, tmp_path, capsys):
+    rc = main(["train", str(demo_recordings["train"]), "--out", str(tmp_path / "m"), "--roi", "auto",
+               "--quiet", "--max-memory", "16M"])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("error:") == 1 and "--max-memory" in err and "16 MiB" in err
+    assert not (tmp_path / "m").exists()
+    assert main(["info", str(demo_recordings["train"]), "--max-memory", "lots"]) == 2
+    assert "expected a size" in capsys.readouterr().err
+
+
+def test_parse_and_default_budget(monkeypatch):
+    assert memory.parse_size("4G") == 4 << 30 and memory.parse_size("512MB") == 512 * 10 ** 6
+    assert memory.parse_size("1.5GiB") == 3 << 29
+    with pytest.raises(UserError):
+        memory.parse_size("1K")
+    monkeypatch.setenv("NEUROMAP_MAX_MEMORY", "3G")
+    assert memory.limit() == 3 << 30
+    monkeypatch.delenv("NEUROMAP_MAX_MEMORY")
+    assert 16 << 20 <= memory.default_limit() <= memory.DEFAULT_CAP
+    memory.set_limit(64 << 20)
+    try:
+        with pytest.raises(UserError, match="64 MiB"):
+            memory.check(65 << 20, "this")
+    finally:
+        memory.set_limit(None)
+
+
+def test_frame_gaps_cost_nothing():
+    """An 11-hour gap (10**6 empty 40 ms frames) is skipped, not framed, with skip_empty."""
+    from neuromap.frames.binning import FrameStream
+
+    ev = np.zeros(4, EVENT_DTYPE)
+    ev["t"] = [0, 10, 40_000 * 10 ** 6 + 5, 40_000 * 10 ** 6 + 7]
+    ev["x"] = [1, 2, 3, 4]
+    fs = FrameStream((16, 16), 40_000, skip_empty=True)
+    blocks = fs.push(ev) + fs.finish()
+    # the pending block (32 frames) and the last frame; the 10**6 - 32 frames between: not emitted
+    assert sum(len(b) for _, b in blocks) == 33 and [s for s, _ in blocks] == [0, 10 ** 6]
+    assert fs.n_emitted == 10 ** 6 + 1
+    dense = FrameStream((16, 16), 40_000, block_frames=4)
+    small = ev[:2].copy()
+    small["t"][1] = 40_000 * 9
+    assert sum(len(b) for _, b in dense.push(small) + dense.finish()) == 10
+
+
+def test_preprocess_refuses_frames_beyond_the_budget_naming_the_event():
+    from neuromap.config import load_model
+    from neuromap.preprocess import preprocess_chunks
+
+    cfg = load_model("hexapod_gait")
+    ev = np.zeros(3, EVENT_DTYPE)
+    ev["t"] = [0, 1000, 3 * 10 ** 11]
+    memory.set_limit(256 << 20)
+    try:
+        with pytest.raises(UserError, match=r"event 2 at t = 300000000000 us"):
+            preprocess_chunks([ev[:2], ev[2:]], (1280, 800), cfg, (0, 0, 600, 600), source="r")
+    finally:
+        memory.set_limit(None)
