@@ -213,7 +213,12 @@ def test_judge_claims(tmp_path):
 def test_report_tables_and_figures(tmp_path):
     runs = [small_run(tmp_path, f"r{i}", extra={"noise_hz": nz}) for i, nz in enumerate((0.0, 5.0))]
     t = energy_report_tables(*runs)
-    assert set(t) == {"totals", "breakdown", "claims", "andpool_range", "vs_noise"}
+    assert set(t) == {"totals", "breakdown", "claims", "andpool_range", "vs_noise", "neurobench", "baselines", "stages",
+                      "sensitivity"}
+    st = t["stages"].set_index(["profile", "scenario"])
+    assert np.isnan(st.loc[("paper-unit-prices", "this-run"), "ingestion_j"])
+    assert st.loc[("loihi1", "this-run"), "snn_j"] == pytest.approx(2431.7 * PJ / 3)
+    assert st.loc[("loihi1", "this-run"), "static_always_on_j"] == pytest.approx(0.1 * 0.2 / 3)
     assert list(t["totals"].profile) == list(SHIPPED)
     assert t["totals"].set_index("profile").loc["loihi1", "snn_j"] == pytest.approx(2431.7 * PJ, abs=1e-15)
     bd = breakdown_table(runs[0])

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from neuromap.energy.account import Energy, account
 from neuromap.energy.counters import Counters
-from neuromap.energy.profile import SNN_PROFILES, Profile, load_profile
+from neuromap.energy.profile import GROUPS, SNN_PROFILES, Profile, load_profile
 from neuromap.energy.units import fmt_j as _fmt_j
 from neuromap.errors import UserError
 
@@ -135,6 +135,8 @@ def judge_claims(run_dir, profiles=SNN_PROFILES + ("cmos14nm",), *, counters: Co
                     continue
                 if what == "andpool_switching" and prof.andpool_logic is not None and prof.andpool_logic.profile != prof.name:
                     continue  # the Andpool of another profile (judged on that profile's row)
+                if what.startswith("stages") and set(prof.groups) != set(GROUPS):
+                    continue  # a system claim needs every stage priced (paper-unit-prices prices two)
                 if what.startswith("stages+static") and prof.static is None:
                     continue
                 if what == "stages+static-gated" and prof.timing is None:
@@ -155,9 +157,9 @@ def judge_claims(run_dir, profiles=SNN_PROFILES + ("cmos14nm",), *, counters: Co
                 lo_, hi_ = lo * (1 - 1e-9), hi * (1 + 1e-9)      # floating-point sums at a bound
                 f, words = factor_text(v, lo_, hi_)
                 if vh < lo_:
-                    verdict = f"does not hold ({words}; {_fmt_j(vh)} at most)"
+                    verdict = f"does not hold (typical {words}; {_fmt_j(vh)} at most)"
                 elif vl > hi_:
-                    verdict = f"does not hold ({words}; {vl / hi:.3g}x above at least)"
+                    verdict = f"does not hold (typical {words}; the band's low end {vl / hi:.3g}x above)"
                 else:
                     verdict = "holds" if lo_ <= v <= hi_ else f"holds within the band only (typical {words})"
                 group = {"snn": "snn", "andpool_switching": "andpool"}.get(what, "total")

@@ -101,8 +101,15 @@ def andpool_range_table(run_dir=None, profile="cmos14nm", *, counters: Counters 
 def energy_report_tables(*run_dirs, profiles=SHIPPED, include_static: bool = False, noise_levels=None) -> dict:
     """Every table the report shows, for the first run dir (and, given several, energy vs noise).
 
-    Returns ``{"totals", "breakdown", "claims", "andpool_range"[, "vs_noise"]}`` of DataFrames.
+    Returns ``{"totals", "breakdown", "andpool_range", "neurobench", "baselines"[, "claims", "stages",
+    "sensitivity"][, "vs_noise"]}`` of DataFrames.
     """
+    from neuromap.energy.baselines import baseline_table
+    from neuromap.energy.metrics import metrics_table
+    from neuromap.energy.scenarios import sensitivity_grid
+
+    import pandas as pd
+
     from neuromap.energy.counters import collect
 
     if not run_dirs:
@@ -111,8 +118,13 @@ def energy_report_tables(*run_dirs, profiles=SHIPPED, include_static: bool = Fal
     out = {"totals": profile_totals_table(None, profiles, include_static=include_static, counters=c),
            "breakdown": breakdown_table(None, profiles, include_static=include_static, counters=c),
            "andpool_range": andpool_range_table(None, counters=c)}
+    snn = [p for p in profiles if (p if isinstance(p, Profile) else load_profile(p)).has_snn]
+    out["neurobench"] = metrics_table(c, snn)
+    out["baselines"] = baseline_table(c)
     if c.movements:
         out["claims"] = judge_claims(None, [p for p in profiles], counters=c)
+        out["stages"] = stages_table(c, profiles)
+        out["sensitivity"] = pd.concat([sensitivity_grid(c, p) for p in ("loihi1", "truenorth")], ignore_index=True)
     if len(run_dirs) > 1:
         out["vs_noise"] = energy_vs_noise_table(run_dirs, noise_levels, profiles=profiles)
     return out
@@ -165,3 +177,48 @@ def energy_vs_noise_table(run_dirs, noise_levels=None, profiles=SNN_PROFILES, *,
     return pd.DataFrame(rows).sort_values(["profile", "noise_hz"], ignore_index=True)
 
 
+
+
+def stages_table(c: Counters, profiles=SNN_PROFILES, scenarios=("this-run", "paper-activity")):
+    """Energy per leg movement by stage (ingestion, Andpool, SNN, I/O) and chip static power under three
+    power scenarios, for every profile and activity scenario, with low / high bands (a DataFrame; a stage
+    a profile does not price is NaN, a static scenario it cannot price too)."""
+    import math
+
+    import pandas as pd
+
+    from neuromap.energy.profile import GROUPS
+    from neuromap.energy.scenarios import scenario_energy
+
+    if not c.movements:
+        raise UserError(f"{c.run_dir}: the stage table is per leg movement: the run has no movement count")
+    M = float(c.movements)
+    rows = []
+    for p in profiles:
+        prof = p if isinstance(p, Profile) else load_profile(p)
+        for scen in scenarios:
+            e, b = scenario_energy(c, prof, scen)
+            r = {"profile": prof.name, "scenario": scen, "cores": prof.mapping.cores,
+                 "fits": prof.mapping.fits}
+            for g in GROUPS:
+                t, lo, hi = b[g] if g in prof.groups else (math.nan,) * 3
+                r[f"{g}_j"], r[f"{g}_j_low"], r[f"{g}_j_high"] = t / M, lo / M, hi / M
+            r["stages_total_j"], r["stages_total_j_low"], r["stages_total_j_high"] = (x / M for x in b["total"])
+            for power in ("always-on", "cores", "gated"):
+                try:
+                    _, bs = scenario_energy(c, prof, scen, include_static=True, power=power)
+                    st = bs["static"]
+                    inside = prof.static is not None and prof.static.inside_unit_energies
+                    if inside:
+                        from neuromap.energy.account import static_line
+
+                        ln = static_line(c, prof, power)
+                        st = (ln.energy_j, ln.energy_low_j, ln.energy_high_j)
+                except UserError:
+                    st = (math.nan,) * 3
+                    inside = False
+                key = f"static_{power.replace('-', '_')}"
+                r[f"{key}_j"], r[f"{key}_j_low"], r[f"{key}_j_high"] = (x / M for x in st)
+            r["static_inside_unit_energies"] = bool(prof.static is not None and prof.static.inside_unit_energies)
+            rows.append(r)
+    return pd.DataFrame(rows)

@@ -243,32 +243,10 @@ def _crossval_section(rep, validate_dirs) -> None:
 
 
 def _energy_section(rep, default, results, conditions, energy_dirs) -> None:
-    from neuromap.energy.tables import energy_report_tables
-    from neuromap.report import energy_figures as ef
+    from neuromap.report.energy_section import add_energy_section
 
     run_dir = default["runs"][("tripod", "numpy")]
     noise_runs = [results[c.name]["runs"][("tripod", "numpy")] for c in conditions if c.centre is None]
-    tables = energy_report_tables(*noise_runs, noise_levels=[c.noise_hz for c in conditions if c.centre is None])
-    rep.heading("Energy")
-    rep.text("""Dynamic energy of the test run (re-cut tripod, default condition) under each hardware profile
-(`energy/*.toml`, every number with its source). Static power is not included unless a table says so.""")
-    rep.table("energy_claims", tables["claims"], "the paper's energy claims judged")
-    rep.table("energy_totals", tables["totals"], "totals per profile")
-    rep.table("energy_breakdown", tables["breakdown"], "breakdown by component")
-    ef.plot_breakdown(run_dir, path=rep.figure_path("energy_breakdown"))
-    rep.figure("energy_breakdown", "energy per leg movement, stacked by component, per profile")
-    if "vs_noise" in tables:
-        rep.table("energy_vs_noise", tables["vs_noise"], "energy per leg movement vs background noise")
-        ef.plot_energy_vs_noise(noise_runs, path=rep.figure_path("energy_vs_noise"),
-                                noise_levels=[c.noise_hz for c in conditions if c.centre is None])
-        rep.figure("energy_vs_noise", "energy per leg movement vs background noise level")
-    rep.table("andpool_range", tables["andpool_range"], "the Andpool as 14 nm logic: low / typical / high")
-    ef.plot_andpool_range(run_dir, path=rep.figure_path("andpool_range"))
-    rep.figure("andpool_range", "Andpool gate-energy range")
-    sf = energy_dirs.get("loihi1-sanafe")
-    if sf is not None and (Path(sf) / "sanafe_check.json").is_file():
-        d = _json(Path(sf) / "sanafe_check.json")
-        rep.text(f"SANA-FE cross-check (loihi1-sanafe profile vs the SANA-FE simulator): "
-                 f"{'passed' if d.get('passed') else 'FAILED'}; details in `sanafe_check.json`.")
-        if isinstance(d.get("table"), list):
-            rep.table("sanafe_check", pd.DataFrame(d["table"]), "SANA-FE vs the profile's closed form, per component")
+    add_energy_section(rep, run_dir, noise_runs=noise_runs,
+                       noise_levels=[c.noise_hz for c in conditions if c.centre is None],
+                       sanafe_dir=energy_dirs.get("loihi1-sanafe"))

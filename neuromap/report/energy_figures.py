@@ -126,3 +126,134 @@ def plot_andpool_range(run_dir=None, path=None, *, counters: Counters | None = N
     return fig
 
 
+
+
+_STAGE_COLORS = {"ingestion": "tab:blue", "andpool": "tab:orange", "snn": "tab:green", "io": "tab:purple",
+                 "static": "0.6"}
+
+
+def plot_stages(stages, path=None, *, power: str = "always_on"):
+    """Figure: energy per leg movement by stage for every profile, both activity scenarios side by side
+    (log scale; whiskers: each stage's low-high band). ``stages``: :func:`neuromap.energy.tables.stages_table`."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    from neuromap.energy.profile import GROUPS
+
+    scen = list(dict.fromkeys(stages["scenario"]))
+    fig, axes = plt.subplots(1, len(scen), figsize=(6.5 * len(scen), 0.55 * stages["profile"].nunique() + 2.5),
+                             sharey=True, sharex=True, squeeze=False)
+    keys = list(GROUPS) + ["static"]
+    for ax, sc in zip(axes[0], scen):
+        sub = stages[stages.scenario == sc].reset_index(drop=True)
+        h = 0.8 / len(keys)
+        for i, r in sub.iterrows():
+            for j, g in enumerate(keys):
+                col = f"static_{power}" if g == "static" else g
+                t, lo, hi = r[f"{col}_j"], r[f"{col}_j_low"], r[f"{col}_j_high"]
+                if not (t > 0):
+                    continue
+                y = i - 0.4 + (j + 0.5) * h
+                ax.barh(y, t, height=h, color=_STAGE_COLORS[g], label=g if i == 0 or g not in
+                        ax.get_legend_handles_labels()[1] else None,
+                        hatch="//" if g == "static" and r.get("static_inside_unit_energies") else None)
+                ax.plot([lo, hi], [y, y], color="k", lw=0.8)
+        ax.set_yticks(range(len(sub)), list(sub.profile))
+        ax.invert_yaxis()
+        ax.set_xscale("log")
+        ax.set_title(f"scenario: {sc}", fontsize=9)
+        ax.set_xlabel(f"energy per leg movement (J; static: {power.replace('_', '-')})")
+        ax.grid(True, axis="x", which="both", alpha=0.3)
+    h, lab = axes[0][0].get_legend_handles_labels()
+    uniq = dict(zip(lab, h))
+    axes[0][-1].legend(uniq.values(), uniq.keys(), fontsize=7, loc="lower right")
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=120, bbox_inches="tight")
+        plt.close(fig)
+    return fig
+
+
+def plot_baselines(stages, baselines, path=None, *, scenario: str = "this-run"):
+    """Figure: energy per leg movement of every neuromorphic profile (all stages; hollow: plus chip static
+    power always on; x: power-gated) beside the MCU, single-board computer and GPU baselines."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    sub = stages[stages.scenario == scenario]
+    names, t, lo, hi, st, gated = [], [], [], [], [], []
+    for _, r in sub.iterrows():
+        if np.isnan(r["ingestion_j"]) or np.isnan(r["snn_j"]):
+            continue                      # a profile that does not price every stage
+        names.append(r["profile"])
+        t.append(r["stages_total_j"])
+        lo.append(r["stages_total_j_low"])
+        hi.append(r["stages_total_j_high"])
+        inside = bool(r.get("static_inside_unit_energies"))
+        st.append(np.nan if inside else r["stages_total_j"] + r["static_always_on_j"])
+        gated.append(np.nan if inside else r["stages_total_j"] + r["static_gated_j"])
+    nb = len(names)
+    for _, r in baselines.iterrows():
+        names.append(f"baseline: {r['baseline']}")
+        t.append(r["energy_per_movement_j"])
+        lo.append(r["energy_per_movement_low_j"])
+        hi.append(r["energy_per_movement_high_j"])
+        st.append(np.nan)
+        gated.append(np.nan)
+    t, lo, hi = (np.asarray(x, float) for x in (t, lo, hi))
+    y = np.arange(len(names))
+    fig, ax = plt.subplots(figsize=(9, 0.45 * len(names) + 1.8))
+    colors = ["tab:green"] * nb + ["tab:red"] * (len(names) - nb)
+    ax.barh(y, t, color=colors)
+    ax.errorbar(t, y, xerr=[t - lo, hi - t], fmt="none", ecolor="k", capsize=3)
+    ax.plot(st, y, "o", mfc="none", mec="k", label="+ chip static power, always on")
+    ax.plot(gated, y, "x", color="k", label="+ chip static power, gated between frames")
+    for i, v in enumerate(t):
+        ax.text(hi[i] * 1.3, i, _fmt_j(v), va="center", fontsize=7)
+    ax.axvline(1e-6, color="tab:red", ls="--", lw=0.8, label="paper: sub-µJ per leg movement")
+    ax.set_yticks(y, names, fontsize=8)
+    ax.invert_yaxis()
+    ax.set_xscale("log")
+    ax.set_xlabel(f"energy per leg movement (J), scenario {scenario}; bars: every stage, whiskers: low-high")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 1.0))
+    ax.grid(True, axis="x", which="both", alpha=0.3)
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=120, bbox_inches="tight")
+        plt.close(fig)
+    return fig
+
+
+def plot_sensitivity(grid, path=None):
+    """Figure: energy per leg movement vs input spikes per movement, one line per lit-pixel scale and
+    profile (typical prices). ``grid``: :func:`neuromap.energy.scenarios.sensitivity_grid` rows."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    profs = list(dict.fromkeys(grid["profile"]))
+    fig, axes = plt.subplots(1, len(profs), figsize=(6 * len(profs), 4), squeeze=False)
+    for ax, p in zip(axes[0], profs):
+        g = grid[grid.profile == p]
+        for sc, s in g.groupby("i0_scale"):
+            s = s.sort_values("spikes_per_movement")
+            ax.plot(s.spikes_per_movement, s.total_j_per_movement, marker="o",
+                    label=f"{s.lit_pixels_per_frame.iloc[0]:.0f} lit I0 px/frame (total)")
+            ax.plot(s.spikes_per_movement, s.snn_j_per_movement, ls=":", color=ax.lines[-1].get_color())
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_title(f"{p}: total (solid) and SNN stage (dotted)", fontsize=9)
+        ax.set_xlabel("input spikes per leg movement")
+        ax.set_ylabel("energy per leg movement (J)")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=120, bbox_inches="tight")
+        plt.close(fig)
+    return fig
