@@ -68,7 +68,8 @@ def _training_table(conditions, results) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def build_report(out_dir, conditions, results, validate_dirs, energy_dirs, *, elapsed_s: float) -> Path:
+def build_report(out_dir, conditions, results, validate_dirs, energy_dirs, *, elapsed_s: float,
+                 animation=None, workers: int | None = None) -> Path:
     from neuromap.config import load_model
     from neuromap.task.legs import Priors
 
@@ -86,7 +87,7 @@ def build_report(out_dir, conditions, results, validate_dirs, energy_dirs, *, el
 camera; 40 ms binary event frames; a 10x10 Andpool to a 60x60 image; six conductance LIF neurons, one per
 leg; a Gaussian leg classifier labels the moving leg during training; a "student" runs one CPG cycle of leg k
 per spike of neuron k), run end to end on neuromap's synthetic recordings. Every number below was measured
-by this run (`neuromap demo`, {elapsed_s:.0f} s on {platform.machine()} with {_ncpu()} cores); the tables are
+by this run (`neuromap demo`, {elapsed_s:.0f} s on {platform.machine()} with {_ncpu()} cores{_workers(workers)}); the tables are
 also in `tables/*.csv`.""")
 
     # ---- claims -------------------------------------------------------------------------
@@ -145,6 +146,11 @@ is *false* (`neuromap.task.metrics`). Latency is from the movement's start.""")
         src = default["runs"][(g, "numpy")] / "gait.png"
         shutil.copyfile(src, rep.figure_path(f"gait_{g}"))
         rep.figure(f"gait_{g}", f"{g}: expert (ground truth) above, student (one CPG cycle per output spike) below")
+    if animation is not None:
+        gif, poster = animation
+        rep.animation("tripod_animation", gif, "watch it imitate (tripod, default condition, numpy; first 4.8 s at "
+                      "half the frame rate, `neuromap animate`): the expert's events in the ROI, the I10 image, "
+                      "the six membrane potentials with their spikes, the student hexapod from above", poster=poster)
 
     # ---- Lava mapping -------------------------------------------------------------------
     _mapping_section(rep, default)
@@ -153,6 +159,10 @@ is *false* (`neuromap.task.metrics`). Latency is from the movement's start.""")
     # ---- energy -------------------------------------------------------------------------
     _energy_section(rep, default, results, conditions, energy_dirs)
     return rep.write("report")
+
+
+def _workers(n) -> str:
+    return "" if n is None else f", steps as tasks on {n} Dask worker{'s' if n != 1 else ''}"
 
 
 def _ncpu() -> int:

@@ -191,13 +191,14 @@ def _cell(v, ff) -> str:
 
 
 def _html_table(df: pd.DataFrame, ff: str, caption: str, csv: str) -> str:
+    """A table whose numeric columns (and, in a column mixing both, number cells) are right-aligned."""
     num = set(numeric_columns(df))
     cls = ["num" if c in num else "txt" for c in df.columns]
     head = "".join(f"<th class='{k}' scope='col'>{html.escape(str(c))}</th>" for c, k in zip(df.columns, cls))
     body = []
     for r in df.itertuples(index=False):
-        body.append("<tr>" + "".join(f"<td class='{k}'>{html.escape(_cell(v, ff))}</td>" for v, k in zip(r, cls))
-                    + "</tr>")
+        body.append("<tr>" + "".join(f"<td class='{'num' if k == 'num' or _is_number(v) else 'txt'}'>"
+                                     f"{html.escape(_cell(v, ff))}</td>" for v, k in zip(r, cls)) + "</tr>")
     cap = (f"<caption>{html.escape(caption)} (<code>{html.escape(csv)}</code>)</caption>" if caption else "")
     return f"<table>{cap}<thead><tr>{head}</tr></thead><tbody>{''.join(body)}</tbody></table>"
 

@@ -353,6 +353,7 @@ def dask_client(workers: int | None = None, scheduler: str | None = None):
         except (OSError, TimeoutError, ValueError) as exc:
             raise UserError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
         try:
+            client.run(_prepare_worker)
             yield client
         finally:
             client.close()
@@ -366,10 +367,21 @@ def dask_client(workers: int | None = None, scheduler: str | None = None):
                                silence_logs=50)
         client = Client(cluster)
         try:
+            client.run(_prepare_worker)
             yield client
         finally:
             client.close()
             cluster.close()
+
+
+def _prepare_worker() -> None:
+    """Run on every worker's main thread (``Client.run``) before any task: Brian2 installs a SIGINT
+    handler when imported, which Python allows only on the main thread, and tasks run on a
+    worker's executor thread."""
+    try:
+        import brian2  # noqa: F401
+    except ImportError:  # the brian2 backend then reports itself missing when used
+        pass
 
 
 def _ncpu() -> int:
