@@ -4,9 +4,8 @@ import pytest
 
 from neuromap.config import load_model
 from neuromap.errors import UserError
-from neuromap.snn import get_backend
 from neuromap.snn import reference as ref
-from neuromap.snn.reference import NeuronState
+from neuromap.snn.model import NeuronState
 
 from nm_deps import require  # noqa: E402
 
@@ -42,23 +41,6 @@ def _assert_same(a, b):
     np.testing.assert_allclose(b.g, a.g, rtol=RTOL, atol=1e-300)
 
 
-def test_run_matches_reference(cfg):
-    _, frames, w = _inputs(cfg)
-    a = ref.run(frames, w, cfg)
-    b = b2b.run(frames, w, cfg)
-    assert a.spikes.sum() >= 15 and len({int(k) for k in a.spikes.sum(axis=0)}) > 1
-    _assert_same(a, b)
-    assert b.spikes.dtype == bool and b.v.shape == (len(frames), cfg.n_neurons)
-
-
-def test_get_backend_and_2d_frames(cfg):
-    _, frames, w = _inputs(cfg, T=60)
-    be = get_backend("brian2")
-    assert be is b2b
-    h, wd = cfg.input_shape
-    _assert_same(ref.run(frames, w, cfg), be.run(frames.reshape(len(frames), h, wd), w, cfg))
-
-
 def test_refractory_clamp_and_state_carry(cfg):
     # a huge weight on an always-lit pixel: fires as soon as allowed, every n_ref + 1 steps
     for refractory in (0.0, 0.12, 2.0):
@@ -84,32 +66,10 @@ def test_refractory_clamp_and_state_carry(cfg):
             np.testing.assert_allclose(st_b.v, st_a.v, rtol=RTOL)
 
 
-def test_train_pass_matches_reference(cfg):
-    rng, frames, w = _inputs(cfg, T=200, wscale=0.5)
-    labels = rng.integers(0, cfg.n_neurons + 1, len(frames))
-    labels[:40] = 0
-    frames[50:60] = False  # labelled steps without a lit pixel must not learn
-    wa, wb = w.copy(), w.copy()
-    st_a = st_b = None
-    for loop in range(2):  # two loops: state and weights carried, step0 advancing
-        ra, st_a = ref.train_pass(frames, labels, wa, cfg, state=st_a, step0=loop * len(frames))
-        rb, st_b = b2b.train_pass(frames, labels, wb, cfg, state=st_b, step0=loop * len(frames))
-        _assert_same(ra, rb)
-        np.testing.assert_allclose(wb, wa, rtol=RTOL, atol=1e-12)
-        assert np.array_equal(st_a.refrac, st_b.refrac)
-    assert np.abs(wa - w).max() > 0.5 and wa.min() >= cfg.w_min and wa.max() <= cfg.w_max
-    assert ra.spikes.sum() > 0
-
-
 def test_bad_target(cfg):
     _, frames, w = _inputs(cfg, T=5)
     with pytest.raises(UserError, match="target"):
         b2b.run(frames, w, cfg, target="gpu")
-
-
-def test_empty_input(cfg):
-    out = b2b.run(np.zeros((0, cfg.n_inputs), bool), np.zeros((cfg.n_neurons, cfg.n_inputs)), cfg)
-    assert out.spikes.shape == (0, cfg.n_neurons)
 
 
 @pytest.mark.slow

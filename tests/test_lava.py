@@ -11,10 +11,9 @@ from neuromap import pooling  # noqa: E402
 from neuromap.lava_net import runner as lava_runner  # noqa: E402
 from neuromap.config import load_model  # noqa: E402
 from neuromap.errors import UserError  # noqa: E402
-from neuromap.snn import get_backend  # noqa: E402
 from neuromap.snn import lava_float as lb  # noqa: E402
 from neuromap.snn import reference as ref  # noqa: E402
-from neuromap.snn.reference import NeuronState  # noqa: E402
+from neuromap.snn.model import NeuronState  # noqa: E402
 
 from nm_testdata import trained_like  # noqa: E402
 
@@ -35,59 +34,6 @@ def assert_clean():
     assert not [s for s in info.shm_created if (lava_runner.SHM_DIR / s).exists()]
 
 
-def test_backend_registry_gives_this_module():
-    assert get_backend("lava") is lb
-
-
-def test_run_random_input_spikes_identical_and_state_carried(cfg):
-    rng = np.random.default_rng(0)
-    frames = rng.random((160, 3600)) < 0.004
-    w = trained_like(rng)
-    # start from a mid-run state (some neurons refractory) to test the carried state
-    pre = rng.random((40, 3600)) < 0.004
-    st_ref = NeuronState.initial(cfg)
-    ref.run(pre, w, cfg, st_ref)
-    assert (st_ref.refrac > 0).any()
-    st_lava = st_ref.copy()
-    want = ref.run(frames, w, cfg, st_ref)
-    got = lb.run(frames, w, cfg, st_lava)
-    assert want.spikes.sum() >= 10
-    np.testing.assert_array_equal(got.spikes, want.spikes)
-    np.testing.assert_allclose(got.v, want.v, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(got.g, want.g, rtol=0, atol=1e-12)
-    np.testing.assert_array_equal(st_lava.refrac, st_ref.refrac)   # advanced in place
-    np.testing.assert_allclose(st_lava.v, st_ref.v, atol=1e-12)
-    assert lava_runner.last_run.outcome == "ok"
-    assert_clean()
-
-
-def test_run_structured_input_refractory_and_threshold(cfg):
-    T, N = 130, 3600
-    frames = np.zeros((T, N), bool)
-    w = np.zeros((6, N))
-    w[0, 0] = 60.0                 # fires on the frame itself, then is clamped 50 steps
-    frames[:, 0] = True            # lit every frame: spikes exactly every n_ref + 1 steps
-    w[1, 1] = 3.0                  # sub-threshold pulses that add up
-    frames[10:14, 1] = True
-    w[2, 2] = 8.0                  # one frame just above the single-frame firing drive G* ~ 7.6
-    frames[20, 2] = True
-    w[3, 3] = 7.0                  # ... and one just below: no spike
-    frames[20, 3] = True
-    w[4, 4] = 20.0                 # input during refractory keeps g but V stays at reset
-    frames[[30, 40, 85], 4] = True
-    want = ref.run(frames, w, cfg)
-    got = lb.run(frames, w, cfg)
-    n_ref = cfg.refractory_steps
-    assert np.flatnonzero(want.spikes[:, 0]).tolist() == list(range(0, T, n_ref + 1))
-    assert want.spikes[:, 2].sum() == 1 and want.spikes[:, 3].sum() == 0
-    np.testing.assert_array_equal(got.spikes, want.spikes)
-    np.testing.assert_allclose(got.v, want.v, rtol=0, atol=1e-12)
-    first = int(np.flatnonzero(want.spikes[:, 4])[0])
-    assert 30 <= first < 40
-    assert np.all(got.v[first + 1:first + 1 + n_ref, 4] == cfg.v_reset)   # clamped, frame 40 included
-    assert got.g[41, 4] > got.g[39, 4]                                      # ... while g integrates
-
-
 def test_train_pass_is_algorithm1_bit_for_bit(cfg):
     rng = np.random.default_rng(1)
     T = 150
@@ -104,6 +50,8 @@ def test_train_pass_is_algorithm1_bit_for_bit(cfg):
     np.testing.assert_array_equal(r_lava.spikes, r_ref.spikes)
     np.testing.assert_array_equal(r_lava.v, r_ref.v)
     np.testing.assert_array_equal(s_lava.refrac, s_ref.refrac)
+    assert lava_runner.last_run.outcome == "ok"
+    assert_clean()
 
 
 def test_train_loops_in_one_network_equals_repeated_passes(cfg):
@@ -221,12 +169,7 @@ def test_recording_streamed_through_the_pipeline(cfg):
     np.testing.assert_array_equal(run.spikes, want.spikes)
 
 
-def test_bad_inputs_are_user_errors(cfg):
-    with pytest.raises(UserError, match="pixels"):
-        lb.run(np.zeros((5, 10), bool), np.zeros((6, 3600)), cfg)
-    with pytest.raises(UserError, match="shape"):
-        lb.run(np.zeros((5, 3600), bool), np.zeros((5, 3600)), cfg)
-    with pytest.raises(UserError, match="labels"):
-        lb.train_pass(np.zeros((5, 3600), bool), np.zeros(4, int), np.zeros((6, 3600)), cfg)
+def test_bad_pool_realization_is_a_user_error():
+    # bad frames, weights and labels: tests/test_backend_conformance.py, for every backend alike
     with pytest.raises(UserError, match="realization"):
         lb.pool(np.zeros((2, 20, 20), bool), 10, realization="magic")

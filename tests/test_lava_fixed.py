@@ -14,7 +14,6 @@ from neuromap.loihi import mapping as M  # noqa: E402
 from neuromap import pooling  # noqa: E402
 from neuromap.config import load_model  # noqa: E402
 from neuromap.lava_net.runner import run_supervised  # noqa: E402
-from neuromap.snn import get_backend  # noqa: E402
 from neuromap.snn import lava_float as lb  # noqa: E402
 from neuromap.snn import lava_fixed as lf  # noqa: E402
 from neuromap.snn import reference as ref  # noqa: E402
@@ -29,10 +28,6 @@ def cfg():
     return load_model()
 
 
-def test_backend_registry_gives_this_module():
-    assert get_backend("lava-fixed") is lf
-
-
 def test_fixed_run_is_the_integer_twin_bit_for_bit_with_carried_state(cfg):
     rng = np.random.default_rng(0)
     frames = rng.random((200, 3600)) < 0.004
@@ -41,9 +36,10 @@ def test_fixed_run_is_the_integer_twin_bit_for_bit_with_carried_state(cfg):
     mant = m.quantize(w)
     # the twin over the whole input; Lava continues from the twin's state after 60 frames
     sp, us, vs = M.loihi_run(frames, mant, m)
-    u, v, r = np.zeros(6, np.int64), np.zeros(6, np.int64), np.zeros(6, np.int64)
-    for k in range(60):
-        M.loihi_step(u, v, r, mant[:, frames[k]].sum(axis=1), m)
+    from neuromap.loihi.cuba import cuba_run
+
+    u, v, r = cuba_run(frames[:60], mant, m.weight_exp, m.du, m.dv, m.vth, m.refractory_steps, du_offset=1,
+                       convention="lava")["state"]
     state = lf.FixedState(m.volts(v), m.conductance(u), r.copy(), u.copy(), v.copy(), m.c_u, m.c_v)
     got = lf.run(frames[60:], w, cfg, state)
     assert sp.sum() >= 10

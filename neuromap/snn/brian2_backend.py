@@ -78,7 +78,8 @@ import numpy as np
 
 from neuromap.config import ModelConfig
 from neuromap.errors import UserError
-from neuromap.snn.reference import NeuronState, SnnRun
+from neuromap.snn.backend import SnnRun, as_labels, as_weights
+from neuromap.snn.model import NeuronState
 
 TARGETS = ("numpy", "cython", "cpp_standalone")
 ENV_TARGET = "NEUROMAP_BRIAN2_TARGET"
@@ -130,7 +131,7 @@ def _simulate(frames, w, cfg: ModelConfig, state, *, labels=None, step0: int = 0
     T, N = s.shape
     n = cfg.n_neurons
     if w.shape != (n, N):
-        raise ValueError(f"weights have shape {w.shape}, expected ({n}, {N}) for these frames")
+        as_weights(w, cfg, N)  # one UserError message for every backend
     st = state.copy() if state is not None else NeuronState.initial(cfg)
     if T == 0:
         return SnnRun(np.zeros((0, n), bool), np.empty((0, n)), np.empty((0, n))), st, (w.copy() if labels is not None else None)
@@ -225,9 +226,7 @@ def train_pass(frames: np.ndarray, labels: np.ndarray, w: np.ndarray, cfg: Model
                target: str | None = None) -> tuple[SnnRun, NeuronState]:
     """One pass of Algorithm 1 in Brian2 (learning as synaptic code), as
     :func:`neuromap.snn.reference.train_pass`: updates ``w`` in place, returns (run, end state)."""
-    labels = np.asarray(labels)
-    if labels.shape != (len(frames),):
-        raise ValueError(f"labels have shape {labels.shape}, expected ({len(frames)},)")
+    labels = as_labels(labels, len(frames))
     out, final, w_after = _simulate(frames, w, cfg, state, labels=labels, step0=step0, target=target)
     w[...] = w_after
     return out, _carry(state, final)
@@ -260,3 +259,8 @@ def available_targets() -> list[str]:
     except Exception:  # noqa: BLE001
         pass
     return out
+
+
+def describe(cfg: ModelConfig, w: np.ndarray) -> dict:
+    """What this backend runs."""
+    return {"backend": "brian2 (the equations restated in Brian2's language, forward Euler)", "arithmetic": "float"}

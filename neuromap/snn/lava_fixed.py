@@ -52,8 +52,9 @@ from neuromap.config import ModelConfig
 from neuromap.errors import UserError
 from neuromap.lava_net.runner import deadline_for, run_supervised
 from neuromap.loihi.mapping import LoihiMapping, map_model
-from neuromap.snn.lava_float import as_frames, as_labels, as_weights
-from neuromap.snn.reference import NeuronState, SnnRun
+from neuromap.snn.backend import as_frames, as_labels, as_weights
+from neuromap.snn.backend import SnnRun
+from neuromap.snn.model import NeuronState
 
 TAG = "fixed_pt"
 LEAD = 1
@@ -163,9 +164,8 @@ def _snn_fixed_child(ctx, frames, mant, mp: dict, init, labels, learn: dict | No
 
 
 def _result(out, m: LoihiMapping) -> SnnRun:
-    r = SnnRun(out["spikes"], m.volts(out["v"]), m.conductance(out["u"]))
-    r.raw = {"u": out["u"], "v": out["v"], "mapping": m.to_dict()}
-    return r
+    return SnnRun(out["spikes"], m.volts(out["v"]), m.conductance(out["u"]),
+                  raw={"u": out["u"], "v": out["v"], "mapping": m.to_dict()})
 
 
 def run(frames: np.ndarray, w: np.ndarray, cfg: ModelConfig, state: NeuronState | None = None, *,
@@ -269,9 +269,14 @@ def describe_learning(cfg: ModelConfig, step0: int = 0) -> dict:
 
 def describe_mapping(cfg: ModelConfig, w: np.ndarray, *, driving_force="calibrated") -> dict:
     """Parameters, quantization report and Loihi resource table of the mapping this backend runs."""
-    from neuromap.loihi.mapping import describe
+    from neuromap.loihi.resources import describe
 
     d = describe(cfg, as_weights(w, cfg), driving_force=driving_force)
     d["backend"] = "lava-fixed (fixed_pt: Lava's bit-accurate Loihi LIF + refractory delay)"
     d["learning"] = describe_learning(cfg)
     return d
+
+
+def describe(cfg: ModelConfig, w: np.ndarray) -> dict:
+    """What this backend runs, with its Loihi mapping (:func:`describe_mapping`)."""
+    return {"backend": "lava-fixed (fixed_pt)", "arithmetic": "fixed", "mapping": describe_mapping(cfg, w)}

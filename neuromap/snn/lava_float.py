@@ -33,41 +33,11 @@ import numpy as np
 from neuromap.config import ModelConfig
 from neuromap.errors import UserError
 from neuromap.lava_net.runner import deadline_for, run_supervised
-from neuromap.snn.reference import NeuronState, SnnRun
+from neuromap.snn.backend import SnnRun, as_frames, as_labels, as_weights
+from neuromap.snn.model import NeuronState
 
 TAG = "floating_pt"
 LEAD = 1  # Lava steps between a frame leaving the source and its drive reaching the neuron
-
-
-# ---------------------------------------------------------------------------------------------
-# input checks (shared with lava_fixed)
-
-def as_frames(frames, cfg: ModelConfig) -> np.ndarray:
-    """Frames as a (T, N) bool array; (T, H, W) is flattened. Bad shape -> UserError."""
-    s = np.asarray(frames)
-    if s.ndim < 1 or len(s) == 0:
-        return np.zeros((0, cfg.n_inputs), dtype=bool)
-    s = s.reshape(len(s), -1)
-    if s.shape[1] != cfg.n_inputs:
-        raise UserError(f"frames have {s.shape[1]} pixels, the model expects {cfg.n_inputs}")
-    return s.astype(bool, copy=False)
-
-
-def as_weights(w, cfg: ModelConfig, n_inputs: int | None = None) -> np.ndarray:
-    w = np.asarray(w, dtype=np.float64)
-    N = cfg.n_inputs if n_inputs is None else n_inputs
-    if w.shape != (cfg.n_neurons, N):
-        raise UserError(f"weights have shape {w.shape}, the model expects ({cfg.n_neurons}, {N})")
-    if not np.isfinite(w).all():
-        raise UserError("weights contain NaN or infinite values")
-    return w
-
-
-def as_labels(labels, T: int) -> np.ndarray:
-    lab = np.asarray(labels).reshape(-1)
-    if lab.shape != (T,):
-        raise UserError(f"labels have {lab.size} entries for {T} frames")
-    return lab.astype(np.int64)
 
 
 def neuron_kwargs(cfg: ModelConfig) -> dict:
@@ -232,11 +202,16 @@ def train_loops(frames: np.ndarray, labels: np.ndarray, w: np.ndarray, cfg: Mode
 def describe_mapping(cfg: ModelConfig, w: np.ndarray) -> dict:
     """The Loihi mapping of this model (parameters, quantization report, resource table); the
     float backend runs the paper's equations, the numbers say what the chip version costs."""
-    from neuromap.loihi.mapping import describe
+    from neuromap.loihi.resources import describe
 
     d = describe(cfg, as_weights(w, cfg))
     d["backend"] = "lava (floating_pt: exact conductance model; mapping shown for the Loihi target)"
     return d
+
+
+def describe(cfg: ModelConfig, w: np.ndarray) -> dict:
+    """What this backend runs, with the Loihi mapping of the model (:func:`describe_mapping`)."""
+    return {"backend": "lava (floating_pt)", "arithmetic": "float", "mapping": describe_mapping(cfg, w)}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -421,8 +396,7 @@ def run_pipeline(frames, w: np.ndarray, cfg: ModelConfig, *, andpool: str = "log
                          deadline_s=deadline_s or deadline_for(T, steps_per_s=10.0),
                          label=f"Lava pipeline ({andpool} Andpool, {tag})")
     if fixed:
-        run_ = SnnRun(out["spikes"], m.volts(out["v"]), m.conductance(out["u"]))
-        run_.raw = {"u": out["u"], "v": out["v"]}
+        run_ = SnnRun(out["spikes"], m.volts(out["v"]), m.conductance(out["u"]), raw={"u": out["u"], "v": out["v"]})
     else:
         run_ = SnnRun(out["spikes"], out["v"], out["g"])
     return run_, out["i10"]

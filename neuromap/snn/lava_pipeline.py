@@ -39,8 +39,9 @@ import numpy as np
 from neuromap.config import ModelConfig
 from neuromap.errors import ToolError, UserError
 from neuromap.lava_net.runner import deadline_for, run_supervised
-from neuromap.snn.lava_float import LEAD, Recorder, _pool_procs, as_weights, neuron_kwargs
-from neuromap.snn.reference import NeuronState, SnnRun
+from neuromap.snn.backend import SnnRun, as_weights
+from neuromap.snn.lava_float import LEAD, Recorder, _pool_procs, neuron_kwargs
+from neuromap.snn.model import NeuronState
 
 ANDPOOL_FORMS = ("logic", "neurons", "host")
 DEFAULT_ANDPOOL = "logic"
@@ -246,6 +247,7 @@ class LavaPipeline:
 
         self.name, self.andpool, self.cfg = backend, andpool, cfg
         self.fixed = backend == "lava-fixed"
+        self.arithmetic = "fixed" if self.fixed else "float"
         self.rec = rec
         self.roi = check_roi(roi, rec.sensor_size, cfg.and_block)
         self.win = int(round(cfg.dt * 1e6))
@@ -342,5 +344,5 @@ class LavaPipeline:
         r.raw["rule"] = rule
         return r, lf._make_state(out, m, state)
 
-    def describe_mapping(self, cfg: ModelConfig, w):
-        return self.backend.describe_mapping(cfg, w)
+    def describe(self, cfg: ModelConfig, w) -> dict:
+        return self.backend.describe(cfg, w)

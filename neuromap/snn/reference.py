@@ -5,26 +5,11 @@ stated) over a sequence of frames: :func:`run` with fixed weights, :func:`train_
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from neuromap.config import ModelConfig
+from neuromap.snn.backend import SnnRun
 from neuromap.snn.model import Alg1Params, CondLIFParams, NeuronState, alg1_update, neuron_step
-
-
-@dataclass
-class SnnRun:
-    """What one run produced: per step spikes (T, n) bool, membrane v and conductance g (T, n)."""
-
-    spikes: np.ndarray
-    v: np.ndarray
-    g: np.ndarray
-
-    @property
-    def spike_steps(self) -> list[np.ndarray]:
-        """For each neuron (0-based), the steps at which it spiked."""
-        return [np.flatnonzero(self.spikes[:, j]) for j in range(self.spikes.shape[1])]
 
 
 def step(state: NeuronState, drive: np.ndarray, cfg) -> np.ndarray:
@@ -37,7 +22,8 @@ def step(state: NeuronState, drive: np.ndarray, cfg) -> np.ndarray:
 
 def run(frames: np.ndarray, w: np.ndarray, cfg: ModelConfig, state: NeuronState | None = None) -> SnnRun:
     """Run the SNN with fixed weights ``w`` (n, N) over ``frames`` (T, N) bool (or (T, H, W))."""
-    s = np.asarray(frames).reshape(len(frames), -1)
+    s = np.asarray(frames)
+    s = s.reshape(s.shape[0], int(np.prod(s.shape[1:])))  # (T, N); T = 0 included
     drive = s.astype(np.float64) @ np.asarray(w, dtype=np.float64).T  # (T, n)
     st = state or NeuronState.initial(cfg)
     p = CondLIFParams.from_config(cfg)
@@ -59,7 +45,8 @@ def train_pass(frames: np.ndarray, labels: np.ndarray, w: np.ndarray, cfg: Model
     Updates ``w`` in place. ``step0`` is the global step of frames[0] (sets the decay of p, m).
     Returns the run (spikes, traces) and the neuron state at the end, to continue the next loop.
     """
-    s = np.asarray(frames).reshape(len(frames), -1).astype(bool)
+    s = np.asarray(frames)
+    s = s.reshape(s.shape[0], int(np.prod(s.shape[1:]))).astype(bool)
     st = state or NeuronState.initial(cfg)
     p, lp = CondLIFParams.from_config(cfg), Alg1Params.from_config(cfg)
     T = len(s)
@@ -76,3 +63,8 @@ def train_pass(frames: np.ndarray, labels: np.ndarray, w: np.ndarray, cfg: Model
         if lit.size and labels[k] > 0:
             alg1_update(w, s[k], int(labels[k]), (step0 + k) * cfg.dt, lp)
     return SnnRun(spikes, vs, gs), st
+
+
+def describe(cfg: ModelConfig, w: np.ndarray) -> dict:
+    """What this backend runs."""
+    return {"backend": "numpy (float64 reference: neuromap.snn.model's step and Algorithm 1)", "arithmetic": "float"}

@@ -77,7 +77,7 @@ def train(pre: Preprocessed, cfg: ModelConfig, backend, *, movements: np.ndarray
           max_loops: int | None = None, progress=None) -> TrainingResult:
     """Train from zero weights by looping ``pre`` (one pass = the whole recording).
 
-    ``backend`` is a module with ``train_pass`` (see :mod:`neuromap.snn.reference`).
+    ``backend`` is a :class:`~neuromap.snn.backend.Backend` (``get_backend(name)``).
     """
     labels, theta, priors = estimate_labels(pre, cfg)
     truth_known = movements is not None

@@ -51,7 +51,7 @@ def _imitate(recording, model_dir, out_dir, *, backend: str, roi, andpool) -> di
     summary = test_summary(run, cfg, pre, backend=backend, recording=recording, model_dir=model_dir, truth=truth,
                            student=student, latency_s=LATENCY_S,
                            gait_score=score(run.spikes, truth.movements, cfg.dt).to_dict() if truth is not None else None,
-                           mapping=be.describe_mapping(cfg, w) if hasattr(be, "describe_mapping") else None)
+                           mapping=be.describe(cfg, w).get("mapping"))
     summary["andpool"] = andpool_summary(be, form)
     with OutputDir(out_dir) as out:
         write_run_dir(out, run, cfg, pre, summary=summary, student=student)
