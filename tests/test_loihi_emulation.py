@@ -1,4 +1,4 @@
-"""brian2-loihi emulation vs the pure-numpy integer Loihi reference (and vs Lava's fixed-point LIF)."""
+"""brian2-loihi emulation vs the numpy integer twin (neuromap.loihi.cuba) (and vs Lava's fixed-point LIF)."""
 import numpy as np
 import pytest
 
@@ -7,8 +7,8 @@ from nm_deps import require
 require("brian2", "Brian2")
 require("brian2_loihi", "brian2-loihi")
 
-from neuromap.loihi.emulation import (compare_integer_runs, effective_weights, loihi_integer_reference,  # noqa: E402
-                                      run_loihi_emulation)
+from neuromap.loihi.cuba import cuba_run, effective_weights  # noqa: E402
+from neuromap.loihi.emulation import compare_integer_runs, run_loihi_emulation  # noqa: E402
 
 
 def _case(seed, n=4, N=120, T=150, mixed=False, density=0.03):
@@ -24,7 +24,7 @@ def test_hand_computed_trace():
     frames = np.zeros((8, 1), bool)
     frames[[0, 3], 0] = True
     kw = dict(weight_exp=0, du=1024, dv=0, vth=1, refractory_steps=1)
-    for out in (run_loihi_emulation(frames, [[10]], **kw), loihi_integer_reference(frames, [[10]], **kw)):
+    for out in (run_loihi_emulation(frames, [[10]], **kw), cuba_run(frames, [[10]], **kw)):
         assert out["u"][:, 0].tolist() == [640, 480, 360, 910, 682, 511, 383, 287]
         # v > 64 spikes; after a spike one step is held at 0, then v integrates u again
         assert np.flatnonzero(out["spikes"][:, 0]).tolist() == [0, 2, 4, 6]
@@ -37,7 +37,7 @@ def test_rounding_toward_zero_of_negative_current():
     out = run_loihi_emulation(frames, [[-3]], weight_exp=0, du=1000, dv=4096, vth=100)
     # mixed sign drops the LSB toward zero: -3 -> -2; a = -128; decay: -128*3096/4096 = -96.75 -> -96
     assert out["u"][:, 0].tolist()[:3] == [-128, -96, -72]
-    assert compare_integer_runs(out, loihi_integer_reference(frames, [[-3]], 0, 1000, 4096, 100))["identical"]
+    assert compare_integer_runs(out, cuba_run(frames, [[-3]], 0, 1000, 4096, 100))["identical"]
 
 
 @pytest.mark.parametrize("exp,mixed,refr,delay", [(0, False, 3, 0), (2, False, 0, 1), (-3, False, 5, 0),
@@ -47,7 +47,7 @@ def test_brian2_loihi_equals_numpy_reference(exp, mixed, refr, delay):
     kw = dict(weight_exp=exp, du=int(rng.integers(0, 4096)), dv=int(rng.integers(0, 4096)),
               vth=int(rng.integers(5, 60)) * (4 if exp >= 0 else 1), refractory_steps=refr, delay=delay)
     emu = run_loihi_emulation(frames, w, **kw)
-    ref = loihi_integer_reference(frames, w, **kw)
+    ref = cuba_run(frames, w, **kw)
     res = compare_integer_runs(emu, ref)
     assert res["identical"], res
     assert emu["spikes"].sum() > 5  # the case exercises threshold, reset and refractory clamp
@@ -56,8 +56,8 @@ def test_brian2_loihi_equals_numpy_reference(exp, mixed, refr, delay):
 
 def test_conventions_agree_for_nonnegative_weights_and_exponent():
     rng, frames, w = _case(3)
-    a = loihi_integer_reference(frames, w, 1, 700, 300, 400, 2)
-    b = loihi_integer_reference(frames, w, 1, 700, 300, 400, 2, convention="lava")
+    a = cuba_run(frames, w, 1, 700, 300, 400, 2)
+    b = cuba_run(frames, w, 1, 700, 300, 400, 2, convention="lava")
     assert compare_integer_runs(a, b)["identical"]
     # with a negative exponent Lava shifts the sum, brian2-loihi each synapse: they may differ
     assert np.array_equal(effective_weights([[3, 5]], -1), [[64, 128]])  # floor(3/2)*64, floor(5/2)*64
@@ -65,9 +65,9 @@ def test_conventions_agree_for_nonnegative_weights_and_exponent():
 
 def test_delay_shifts_input_only():
     _, frames, w = _case(4)
-    a = loihi_integer_reference(frames, w, 0, 500, 200, 300)
-    b = loihi_integer_reference(frames, w, 0, 500, 200, 300, delay=2)
-    c = loihi_integer_reference(np.vstack([np.zeros((2, frames.shape[1]), bool), frames[:-2]]), w, 0, 500, 200, 300)
+    a = cuba_run(frames, w, 0, 500, 200, 300)
+    b = cuba_run(frames, w, 0, 500, 200, 300, delay=2)
+    c = cuba_run(np.vstack([np.zeros((2, frames.shape[1]), bool), frames[:-2]]), w, 0, 500, 200, 300)
     assert compare_integer_runs(b, c)["identical"]
     assert not compare_integer_runs(a, b)["identical"]
 
@@ -77,13 +77,13 @@ def test_bad_parameters():
     with pytest.raises(ValueError, match="bias"):
         run_loihi_emulation(f, [[1, 2]], 0, 10, 10, 10, bias=5)
     with pytest.raises(ValueError, match="du"):
-        loihi_integer_reference(f, [[1, 2]], 0, 5000, 10, 10)
+        cuba_run(f, [[1, 2]], 0, 5000, 10, 10)
     with pytest.raises(ValueError, match="refractory_steps"):
-        loihi_integer_reference(f, [[1, 2]], 0, 10, 10, 10, 64)
+        cuba_run(f, [[1, 2]], 0, 10, 10, 10, 64)
     with pytest.raises(ValueError, match="mantissas"):
-        loihi_integer_reference(f, [[1, 300]], 0, 10, 10, 10)
+        cuba_run(f, [[1, 300]], 0, 10, 10, 10)
     with pytest.raises(ValueError, match="integer"):
-        loihi_integer_reference(f, [[1.5, 2]], 0, 10, 10, 10)
+        cuba_run(f, [[1.5, 2]], 0, 10, 10, 10)
 
 
 def test_no_input_spikes():
@@ -122,7 +122,7 @@ def test_lava_fixed_point_lif_matches_reference_and_brian2_loihi():
         finally:
             lif.stop()
         lava_run = {"u": got["u"].astype(np.int64), "v": got["v"].astype(np.int64), "spikes": got["s_out"] > 0}
-        ref = loihi_integer_reference(frames, wi, exp, du, dv, vth, 0, delay=1, du_offset=1, convention="lava")
+        ref = cuba_run(frames, wi, exp, du, dv, vth, 0, delay=1, du_offset=1, convention="lava")
         res = compare_integer_runs(lava_run, ref)
         assert res["identical"], res
         assert lava_run["spikes"].sum() > 3

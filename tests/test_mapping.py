@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from neuromap.loihi import mapping as M
+from neuromap.loihi import resources as R
 from neuromap.config import load_model
 from neuromap.errors import UserError
 
@@ -91,47 +92,33 @@ def test_reference_latency_helper_on_a_known_case(cfg):
 
 
 def test_integer_step_on_hand_computed_values(cfg):
+    from neuromap.loihi.cuba import cuba_step
+
     m = M.map_model(cfg, None)
+    kw = dict(du=m.du + 1, dv=m.dv, vth=m.vth, refractory_steps=m.refractory_steps, lava_limits=True)
     u = np.array([1000, -1000], dtype=np.int64)
     v = np.array([0, 0], dtype=np.int64)
     r = np.array([0, 3], dtype=np.int64)
-    s = M.loihi_step(u, v, r, np.array([2, 0]), m)
+    s = cuba_step(u, v, r, np.array([2, 0]) << 6, **kw)
     # u: trunc(1000 * (4096 - 546) / 4096) + (2 << 6) = 866 + 128; -1000 -> -866 (toward zero)
     assert u.tolist() == [994, -866]
     assert v.tolist() == [994, 0]        # v = 0 * ... + u; neuron 1 is refractory: held at 0
     assert r.tolist() == [0, 2] and not s.any()
     v[:] = [m.vth << 6, 0]
     u[:] = [0, 0]
-    s = M.loihi_step(u, v, r, np.array([0, 0]), m)
+    s = cuba_step(u, v, r, np.array([0, 0]) << 6, **kw)
     assert not s[0]                      # decayed below threshold: no spike (strict >)
     v[:] = [m.vth << 6, 0]
     u[:] = [0, 0]
     lost = (m.vth << 6) - ((m.vth << 6) * (4096 - m.dv)) // 4096     # one step of decay
     a = lost // 64 + 1                                                # just enough input to cross
     assert ((m.vth << 6) * (4096 - m.dv)) // 4096 + (a << 6) > m.vth << 6
-    s = M.loihi_step(u, v, r, np.array([a, 0]), m)
+    s = cuba_step(u, v, r, np.array([a, 0]) << 6, **kw)
     assert s[0] and v[0] == 0 and r[0] == m.refractory_steps
 
 
-def test_integer_twin_equals_the_independent_integer_reference(cfg):
-    from neuromap.loihi.emulation import loihi_integer_reference
-
-    rng = np.random.default_rng(3)
-    frames = rng.random((400, 3600)) < 0.003
-    w = trained_like(seed=3, per=40)
-    m = M.map_model(cfg, w)
-    mant = m.quantize(w)
-    sp, us, vs = M.loihi_run(frames, mant, m)
-    ref = loihi_integer_reference(frames, mant, m.weight_exp, m.du, m.dv, m.vth, m.refractory_steps,
-                                  du_offset=1, convention="lava")
-    assert sp.sum() > 10
-    np.testing.assert_array_equal(sp, ref["spikes"])
-    np.testing.assert_array_equal(us, ref["u"])
-    np.testing.assert_array_equal(vs, ref["v"])
-
-
 def test_resource_map_against_loihi1_limits(cfg):
-    rows = M.resource_map(cfg, M.map_model(cfg, None), andpool="neurons")
+    rows = R.resource_map(cfg, M.map_model(cfg, None), andpool="neurons")
     by = {(r["part"], r["resource"]): r for r in rows}
     snn_mem = by[("snn", "synaptic memory bits")]
     # 3600 axons x one 64-bit word (6 x 8-bit weights + 10 header bits = 58 bits)
@@ -143,23 +130,23 @@ def test_resource_map_against_loihi1_limits(cfg):
     # 360,000 pixel axons at 4096 per core, whole blocks of 100: 40 blocks per core -> 90 cores
     assert by[("andpool", "input axons (fan-in)")]["needed"] == 360_000
     assert by[("andpool", "cores (binding limit: fan-in axons)")]["needed"] == 90
-    logic = M.resource_map(cfg, andpool="logic")
+    logic = R.resource_map(cfg, andpool="logic")
     assert {r["part"] for r in logic} == {"snn"}
     with pytest.raises(UserError):
-        M.resource_map(cfg, andpool="bogus")
+        R.resource_map(cfg, andpool="bogus")
 
 
 def test_axon_bits_like_nengo_loihi():
-    assert M._axon_bits(6, 8) == 64           # 58 bits -> one word
-    assert M._axon_bits(7, 8) == 128          # 66 bits -> two words
-    assert M._axon_bits(64, 1) == 128         # 74 bits
-    assert M._axon_bits(65, 1) == 128 + 64    # a second group of one synapse
+    assert R._axon_bits(6, 8) == 64           # 58 bits -> one word
+    assert R._axon_bits(7, 8) == 128          # 66 bits -> two words
+    assert R._axon_bits(64, 1) == 128         # 74 bits
+    assert R._axon_bits(65, 1) == 128 + 64    # a second group of one synapse
 
 
 def test_describe_is_json_serialisable(cfg):
     import json
 
-    d = M.describe(cfg, trained_like())
+    d = R.describe(cfg, trained_like())
     json.dumps(d)
     assert d["quantization"]["weights"]["n_saturated"] == 0
     assert d["limits"]["compartments_per_core"] == 1024

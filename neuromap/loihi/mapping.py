@@ -1,4 +1,4 @@
-r"""The Loihi mapping of the SNN: fixed-point parameters, quantization report, resource map.
+r"""The Loihi mapping of the SNN: fixed-point parameters and the quantization report.
 
 **Neuron.** Loihi's neuron is current-based (CUBA) with integer state (Lava's bit-accurate
 ``PyLifModelBitAcc``; 24-bit u and v, 12-bit decays, weights are 8-bit mantissas times a shared
@@ -41,10 +41,9 @@ in the CUBA form as in the reference, over the range of drives that make the ref
 smallest firing drive is closest to G*; ``"mid"`` is the driving force half-way to threshold,
 :math:`E - \theta/2`; ``"rest"`` is E; a number is taken as volts.
 
-**Resources** (:func:`resource_map`): per-core limits of Loihi 1 (:data:`LOIHI1`) against what
-the mapped network needs; synaptic memory is counted like NengoLoihi counts it (per input axon,
-groups of up to 64 synapses, each group ``n*(weight+delay+tag bits) + 10`` header bits rounded up
-to 64-bit words, dense format without index bits).
+The resources the mapped network needs on a Loihi 1 core, and the ``describe`` summary of the
+mapping, are :mod:`neuromap.loihi.resources`'s; the integer twin of the neuron is
+:mod:`neuromap.loihi.cuba`'s.
 """
 from __future__ import annotations
 
@@ -280,49 +279,18 @@ def map_model(cfg: ModelConfig, w: np.ndarray | None = None, *, driving_force="c
 
 
 # ---------------------------------------------------------------------------------------------
-# integer twin of Lava's fixed-point model (for reports and tests)
-
-def loihi_step(u: np.ndarray, v: np.ndarray, refrac: np.ndarray, a: np.ndarray, m: LoihiMapping) -> np.ndarray:
-    """One step of Lava's ``PyLifModelBitAcc`` arithmetic plus the refractory delay, in place on
-    int64 arrays; ``a`` is the integer synaptic sum (already shifted by weight_exp). Returns spikes."""
-    dec_u = DECAY_UNITY - (m.du + 1)
-    du_ = u * dec_u
-    u[:] = np.sign(du_) * (np.abs(du_) >> 12) + (np.asarray(a, dtype=np.int64) << SHIFT)
-    lim = 2 ** 23
-    u[:] = np.where(u > lim, u - 2 * lim, u)
-    u[:] = np.where(u <= -lim, u + 2 * lim, u)
-    dv_ = v * (DECAY_UNITY - m.dv)
-    vn = np.sign(dv_) * (np.abs(dv_) >> 12) + u
-    vn = np.clip(vn, -lim + 1, lim - 1)
-    clamped = refrac > 0
-    vn[clamped] = 0
-    refrac[clamped] -= 1
-    spikes = (~clamped) & (vn > (m.vth << SHIFT))
-    vn[spikes] = 0
-    refrac[spikes] = m.refractory_steps
-    v[:] = vn
-    return spikes
-
+# the integer twin of the lava-fixed network
 
 def loihi_run(frames: np.ndarray, mant: np.ndarray, m: LoihiMapping, state=None):
-    """Numpy twin of the ``lava-fixed`` network: (spikes, u, v) integer traces (T, n)."""
-    s = np.asarray(frames).reshape(len(frames), -1).astype(bool)
-    mant = np.asarray(mant, dtype=np.int64)
-    n = mant.shape[0]
-    if state is None:
-        u, v, r = np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros(n, np.int64)
-    else:
-        u, v, r = (np.array(x, dtype=np.int64) for x in state)
-    T = len(s)
-    spikes = np.zeros((T, n), bool)
-    us = np.empty((T, n), np.int64)
-    vs = np.empty((T, n), np.int64)
-    for k in range(T):
-        a = mant[:, s[k]].sum(axis=1)
-        a = a << m.weight_exp if m.weight_exp >= 0 else a >> -m.weight_exp
-        spikes[k] = loihi_step(u, v, r, a, m)
-        us[k], vs[k] = u, v
-    return spikes, us, vs
+    """Numpy twin of the ``lava-fixed`` network: (spikes, u, v) integer traces (T, n).
+
+    :func:`neuromap.loihi.cuba.cuba_run` with this mapping's parameters in Lava's conventions
+    (``du_offset=1``, 24-bit limits, frame k in u[k]); ``state`` (u, v, refrac) to start from."""
+    from neuromap.loihi.cuba import cuba_run
+
+    out = cuba_run(frames, mant, m.weight_exp, m.du, m.dv, m.vth, m.refractory_steps, du_offset=1,
+                   convention="lava", state=state)
+    return out["spikes"], out["u"], out["v"]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -384,76 +352,4 @@ def quantization_report(m: LoihiMapping, w: np.ndarray, cfg: ModelConfig) -> dic
             "table": table,
         },
         "notes": list(m.notes),
-    }
-
-
-def _axon_bits(n_weights: int, bits_per_weight: int) -> int:
-    """NengoLoihi's synapse-memory count for one input axon (dense format, groups of <= 64)."""
-    bits = 0
-    for i in range(0, n_weights, 64):
-        n = min(n_weights - i, 64)
-        b = n * bits_per_weight + 4 + 6
-        bits += -64 * (-b // 64)
-    return bits
-
-
-def resource_map(cfg: ModelConfig, m: LoihiMapping | None = None, *, andpool: str = "neurons",
-                 learning: bool = False, roi_side: int | None = None) -> list[dict]:
-    """What the mapped network needs on Loihi 1, per part, against the per-core limits.
-
-    ``andpool``: "neurons" (one neuron per block on the chip), or "logic" (pooling off-chip, only
-    the I10 spikes enter the chip). ``learning`` adds the on-chip learning of the 6xN synapses.
-    Returns a list of rows (part, resource, needed, per_core_limit, cores_needed, note)."""
-    L = LOIHI1
-    side = int(roi_side or cfg.roi_side)
-    b = cfg.and_block
-    n_in = (side // b) ** 2
-    n_pix = side * side
-    n = cfg.n_neurons
-    wbits = m.num_weight_bits if m is not None else 8
-    rows = []
-
-    def add(part, resource, needed, limit, note=""):
-        cores = int(math.ceil(needed / limit)) if limit else None
-        rows.append({"part": part, "resource": resource, "needed": int(needed), "per_core_limit": limit,
-                     "cores_needed": cores, "fits_one_core": bool(needed <= limit) if limit else None,
-                     "note": note})
-
-    if andpool == "neurons":
-        blk = b * b
-        per_core_by_axons = L["fan_in_axons_per_core"] // blk
-        cores = int(math.ceil(n_in / min(per_core_by_axons, L["compartments_per_core"])))
-        add("andpool", "compartments", n_in, L["compartments_per_core"], "one neuron per block")
-        add("andpool", "input axons (fan-in)", n_pix, L["fan_in_axons_per_core"],
-            f"one axon per pixel; a core holds {per_core_by_axons} blocks of {blk} axons: {cores} cores")
-        add("andpool", "synapses", n_pix, None, "unit weights, 1 per pixel")
-        add("andpool", "synaptic memory bits", n_pix * _axon_bits(1, 1), L["synaptic_memory_bits_per_core"],
-            "1-bit weights, one 64-bit word per axon")
-        add("andpool", "output axons (fan-out)", n_in, L["fan_out_axons_per_core"], "each block neuron -> the SNN core")
-        rows.append({"part": "andpool", "resource": "cores (binding limit: fan-in axons)", "needed": cores,
-                     "per_core_limit": None, "cores_needed": cores, "fits_one_core": cores <= 1,
-                     "note": f"of {L['cores_per_chip']} per chip"})
-    elif andpool != "logic":
-        raise UserError(f"andpool must be 'neurons' or 'logic', got {andpool!r}")
-    add("snn", "compartments", n, L["compartments_per_core"], "one neuron per leg")
-    add("snn", "input axons (fan-in)", n_in, L["fan_in_axons_per_core"], "one axon per I10 pixel")
-    syn = n * n_in
-    add("snn", "synapses", syn, None, f"dense {n} x N")
-    add("snn", "synaptic memory bits", n_in * _axon_bits(n, wbits), L["synaptic_memory_bits_per_core"],
-        f"{wbits}-bit weights, {n} per axon" + (", plastic (learning engine)" if learning else ""))
-    add("snn", "output axons (fan-out)", n, L["fan_out_axons_per_core"], "6 spikes lines to the student robot")
-    add("snn", "fan-in per neuron", n_in, L["fan_in_axons_per_core"], "every I10 pixel reaches every neuron")
-    return rows
-
-
-def describe(cfg: ModelConfig, w: np.ndarray, *, driving_force="calibrated", andpool: str = "neurons") -> dict:
-    """Mapping parameters, quantization report, resource table and the limits' source (JSON-able)."""
-    m = map_model(cfg, w, driving_force=driving_force)
-    return {
-        "target": "Loihi 1 (Lava 0.10 bit-accurate fixed-point models on the CPU)",
-        "parameters": {k: v for k, v in m.to_dict().items() if k != "notes"},
-        "quantization": quantization_report(m, w, cfg),
-        "resources": resource_map(cfg, m, andpool=andpool),
-        "limits": dict(LOIHI1),
-        "limits_source": LIMIT_SOURCES,
     }
