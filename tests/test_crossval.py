@@ -11,7 +11,7 @@ from neuromap.errors import UserError
 from neuromap.events import Recording, make_events
 from neuromap.events.io import write_recording
 from neuromap.snn import get_backend
-from neuromap.snn.reference import SnnRun
+from neuromap.snn.backend import SnnRun
 from nm_deps import require_backend
 from neuromap.events.truth import GroundTruth, save_truth
 
@@ -98,7 +98,9 @@ def test_write_report(tmp_path):
     a = _run([[3, 30], [10]])
     b = _run([[4, 30], [10, 40]])
     res = crossval.compare({"numpy": a, "other": b}, 0.04, v_thresh=-0.052, notes={"lava": "skipped: not built"})
-    out = crossval.write(tmp_path / "cv", res, {"numpy": a, "other": b})
+    from neuromap.report.crossval import write
+
+    out = write(tmp_path / "cv", res, {"numpy": a, "other": b})
     data = json.loads((out / "crossval.json").read_text())
     assert data["pairs"][0]["totals"]["extras"] == 2 and data["missing"] == {"lava": "skipped: not built"}
     md = (out / "crossval.md").read_text()

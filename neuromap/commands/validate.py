@@ -27,7 +27,7 @@ def add_parser(sub) -> None:
 def run(args) -> int:
     import sys
 
-    from neuromap.crossval.compare import summary_lines
+    from neuromap.report.crossval import summary_lines
     from neuromap.workflows.validate import validate_to_dir
 
     def log(msg):

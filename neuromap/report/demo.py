@@ -127,7 +127,7 @@ also in `tables/*.csv`.""")
     pri = Priors(np.array(cfg.prior_means), np.array(cfg.prior_widths))
     figures.priors_theta(tr["theta"], tr["labels"], pri, rep.figure_path("fig8_priors"))
     rep.figure("fig8_priors", "paper Fig. 8: the fitted Gaussian leg priors and the measured body-to-leg angle theta")
-    from neuromap.snn.reference import SnnRun
+    from neuromap.snn.backend import SnnRun
 
     runs = [SnnRun(tr["spikes_first"], tr["v_first"], tr["g_first"]), SnnRun(tr["spikes_last"], tr["v_last"], tr["g_last"])]
     figures.membrane_raster(runs, cfg, rep.figure_path("fig9_membrane_raster"), neuron=2)
@@ -229,8 +229,8 @@ def _mapping_section(rep, default) -> None:
 def _crossval_section(rep, validate_dirs) -> None:
     """The cross-validations written by ``neuromap validate`` (one per test gait): a summary of
     every gait, then the tripod's in full (traces, rasters, disagreements, Loihi check)."""
-    from neuromap.crossval.compare import add_to_report, pairs_table
-    from neuromap.snn.reference import SnnRun
+    from neuromap.report.crossval import add_to_report, pairs_table
+    from neuromap.snn.backend import SnnRun
     from neuromap.events.truth import load_truth
 
     rows = []

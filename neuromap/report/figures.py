@@ -1,5 +1,10 @@
-"""Matplotlib figures of the pipeline (headless: Agg backend). Each function writes one PNG."""
+"""Matplotlib figures of the pipeline (headless: Agg backend). Each function writes one PNG.
+
+The cross-validation figures (:func:`raster_figure`, :func:`traces_figure`) draw a
+``neuromap validate`` result (:func:`neuromap.crossval.compare.compare`) and its runs."""
 from __future__ import annotations
+
+from typing import Mapping
 
 import matplotlib
 
@@ -110,3 +115,115 @@ def membrane_raster(runs, cfg, path, neuron=1, titles=("before training (first p
         ax.set_ylabel("neuron")
         ax.set_xlabel("time (s)")
     _save(fig, path)
+
+
+# ---------------------------------------------------------------------------------------------
+# cross-validation
+
+def _disagreement_steps(result: dict, ref: str) -> dict:
+    """backend -> list of (neuron 0-based, step, kind) where it disagrees with ``ref``."""
+    out = {}
+    for p in result["pairs"]:
+        if p["a"] == ref:
+            out[p["b"]] = [(d["neuron"] - 1, d["step"], d["kind"]) for d in p["disagreements"]]
+    return out
+
+
+def raster_figure(runs: Mapping[str, SnnRun], result: dict, dt: float, path, *, movements=None, ref=None) -> None:
+    """Output spikes of every backend, one sub-row per backend inside each neuron's row; spikes
+    that disagree with the reference backend circled red; ground-truth movements shaded."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(runs)
+    ref = ref or names[0]
+    T, n = runs[names[0]].spikes.shape
+    dis = _disagreement_steps(result, ref)
+    fig, ax = plt.subplots(figsize=(11, 1.0 + 0.55 * n))
+    colors = plt.cm.tab10(np.arange(len(names)))
+    if movements is not None:
+        for mv in movements:
+            ax.broken_barh([(mv["start_us"] / 1e6, (mv["end_us"] - mv["start_us"]) / 1e6)],
+                           (mv["leg"] - 0.45, 0.9), color="0.9", zorder=0)
+    for b, name in enumerate(names):
+        off = -0.35 + 0.7 * (b + 0.5) / len(names)
+        k, j = np.nonzero(runs[name].spikes)
+        ax.scatter(k * dt, j + 1 + off, marker="|", s=60, color=colors[b], label=name, zorder=2)
+        d = dis.get(name, [])
+        if d:
+            # a miss sits on the reference's sub-row step, an extra on this backend's
+            ref_off = -0.35 + 0.7 * 0.5 / len(names)
+            xs = [s * dt for (_, s, _) in d]
+            ys = [jj + 1 + (off if kind == "extra" else ref_off) for (jj, _, kind) in d]
+            ax.scatter(xs, ys, s=120, facecolors="none", edgecolors="red", linewidths=1.2, zorder=3)
+    ax.scatter([], [], s=120, facecolors="none", edgecolors="red", label=f"disagrees with {ref}")
+    ax.set_yticks(range(1, n + 1))
+    ax.set_ylim(0.4, n + 0.6)
+    ax.invert_yaxis()
+    ax.set_xlim(0, T * dt)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("neuron (leg)")
+    ax.legend(loc="upper right", fontsize=7, ncol=len(names) + 1)
+    ax.set_title("output spikes per backend" + (" (grey: ground-truth movements)" if movements is not None else ""),
+                 fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def traces_figure(runs: Mapping[str, SnnRun], result: dict, dt: float, path, *, v_thresh=None, ref=None) -> None:
+    """Left: membrane potential (mV) of each neuron, every backend overlaid. Right: |v - v_ref|
+    (mV, log scale) of each backend. Red ticks: steps where a backend's spikes disagree with the
+    reference's."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.ticker import LogLocator, NullLocator
+
+    names = list(runs)
+    ref = ref or names[0]
+    T, n = runs[names[0]].spikes.shape
+    t = np.arange(T) * dt
+    dis = _disagreement_steps(result, ref)
+    colors = plt.cm.tab10(np.arange(len(names)))
+    styles = ["-", "--", ":", "-."]
+    fig, axes = plt.subplots(n, 2, figsize=(12, 1.5 * n + 0.8), sharex=True, squeeze=False)
+    for j in range(n):
+        ax, axd = axes[j]
+        any_diff = False
+        for b, name in enumerate(names):
+            ax.plot(t, runs[name].v[:, j] * 1e3, styles[b % 4], color=colors[b], lw=0.9, label=name)
+            if name != ref:
+                d = np.abs(runs[name].v[:, j] - runs[ref].v[:, j]) * 1e3
+                any_diff |= bool((d > 0).any())
+                axd.plot(t, np.where(d > 0, d, np.nan), color=colors[b], lw=0.8, label=name)
+        steps = sorted({s for name in names for (jj, s, _) in dis.get(name, []) if jj == j})
+        if steps:
+            for a_ in (ax, axd):
+                a_.vlines(np.array(steps) * dt, 0, 1, transform=a_.get_xaxis_transform(), color="red", lw=0.6,
+                          alpha=0.6)
+        if v_thresh is not None:
+            ax.axhline(v_thresh * 1e3, color="0.5", lw=0.6, ls="--")
+        ax.set_ylabel(f"n{j + 1} mV", fontsize=8)
+        axd.set_ylabel("|dv| mV", fontsize=8)
+        ax.tick_params(labelsize=7)
+        axd.tick_params(labelsize=7)
+        if any_diff:
+            axd.set_yscale("log")
+            axd.yaxis.set_major_locator(LogLocator(numticks=4))
+            axd.yaxis.set_minor_locator(NullLocator())
+        else:
+            axd.text(0.5, 0.5, "identical traces", transform=axd.transAxes, ha="center", va="center", fontsize=8)
+    axes[0][0].legend(fontsize=7, ncol=len(names), loc="upper right")
+    if len(names) > 1:
+        axes[0][1].legend(fontsize=7, ncol=len(names) - 1, loc="upper right")
+    axes[0][0].set_title("membrane potential (dashed grey: threshold; red: spike disagreements)", fontsize=9)
+    axes[0][1].set_title(f"|v - v[{ref}]| (empty: identical)", fontsize=9)
+    axes[-1][0].set_xlabel("time (s)")
+    axes[-1][1].set_xlabel("time (s)")
+    fig.subplots_adjust(left=0.06, right=0.99, bottom=0.05, top=0.96, wspace=0.18, hspace=0.12)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

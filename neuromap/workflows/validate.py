@@ -11,8 +11,10 @@ from typing import Callable
 
 import numpy as np
 
-from neuromap.crossval.compare import compare, loihi_check, write
-from neuromap.snn.reference import SnnRun
+from neuromap.crossval.compare import compare
+from neuromap.crossval.loihi_check import loihi_check
+from neuromap.report.crossval import write
+from neuromap.snn.backend import SnnRun
 
 def validate_to_dir(recording, model_dir, out_dir, *, backends=None, roi=None, brian2_target: str | None = None,
                     loihi: bool = True, log: Callable[[str], None] | None = None,

@@ -1,13 +1,14 @@
 r"""Every Lava ``Process`` and ``ProcessModel`` of neuromap, in one module.
 
+Lava's compiler executes every ``.py`` file in the folder of a Process class, once per module of
+the package, for every process it compiles (measured: 4 files here meant 20 executions per
+process and ~0.4 s per network), so the processes live in this single file, which is why it is
+over 400 lines.
+
 Lava plumbing: the model semantics of the float neurons and of Algorithm 1 are
 :mod:`neuromap.snn.model`'s, called from the ProcessModels below. Models whose code is the same in
 float and fixed point are one class tagged for both (``@tag("floating_pt", "fixed_pt")``: Lava's
 ``RunConfig`` selects a model whose tag list contains the requested tag).
-
-Lava's compiler executes every ``.py`` file in the folder of a Process class, once per module of
-the package, for every process it compiles (measured: 4 files here meant 20 executions per
-process and ~0.4 s per network), so the processes live in this single file.
 
 **Input and output**: a streaming frame source, a bit unpacker and a spike sink.
 
