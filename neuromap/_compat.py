@@ -1,6 +1,6 @@
 """Make lava-nc 0.10.0 importable on Python 3.11+ (it declares Python < 3.11).
 
-The one incompatibility (measured, DESIGN.md Sec. 4): ``lava/magma/compiler/var_model.py`` uses
+The one incompatibility (measured, docs/design.md sec. 4): ``lava/magma/compiler/var_model.py`` uses
 a dataclass *instance* as a dataclass field default, which Python 3.11 rejects ("mutable default
 ... use default_factory"). On 3.11+ :func:`patch_lava` rewrites those defaults to
 ``field(default_factory=...)`` in the source before lava is imported. On 3.10 it does nothing.

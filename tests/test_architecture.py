@@ -171,3 +171,13 @@ def test_long_modules_say_why():
     assert unexplained == []
     # the allow-list holds only modules that really are over the limit (so it empties itself)
     assert sorted(set(OVERSIZE_ALLOWED) - set(over)) == []
+
+
+def test_nothing_cites_a_file_outside_the_repository():
+    repo = ROOT.parent
+    files = [repo / "README.md", *(repo / "docs").glob("*.md"), *(repo / "energy").glob("*.toml"),
+             *(repo / "models").glob("*.toml"), *ROOT.rglob("*.py")]
+    bad = [f"{p.relative_to(repo)}: {needle}" for p in files for needle in ("DESIGN.md", "../shared", "/work/")
+           if needle in p.read_text(encoding="utf-8")]
+    assert (repo / "docs" / "design.md").is_file() and (repo / "docs" / "architecture.md").is_file()
+    assert bad == []

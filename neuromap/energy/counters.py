@@ -1,7 +1,7 @@
 r"""Activity counters of one run directory: what happened, counted the same way for every backend.
 
 A run directory (``neuromap imitate`` for the test phase, ``neuromap train`` for the training phase;
-DESIGN.md sec. 5) holds ``summary.json``, ``activity.npz`` (per-frame ``events_per_frame``,
+docs/design.md sec. 5) holds ``summary.json``, ``activity.npz`` (per-frame ``events_per_frame``,
 ``i0_lit_per_frame``, ``i10_lit_per_frame``), ``spikes.csv`` (``step,time_s,neuron``) and, for a test
 run, ``input_spikes.npz`` (``s``: bool (T, N), the I10 frames fed to the SNN). :func:`collect` reads
 them (through :func:`neuromap.rundir.read_run_dir`, which owns the schema) into :class:`Counters`; nothing here depends on a hardware profile (the profile's mapping and
@@ -19,7 +19,7 @@ Activity model (per 40 ms frame k; N inputs, n neurons, B Andpool blocks of b x 
   after it (return-to-zero), so each lit pixel rises once and falls once and dark pixels never move.
   This is also the upper bound of a hold-last-frame buffer (|I0[k] xor I0[k-1]| <= L0[k] + L0[k-1]).
 * ``andpool_synaptic_ops`` = :math:`L_0[k]` and ``andpool_neuron_updates`` = B: the Andpool run as
-  neurons instead (one neuron per block, weight 1 from each of its pixels, DESIGN.md sec. 2).
+  neurons instead (one neuron per block, weight 1 from each of its pixels, docs/design.md sec. 2).
 * ``input_spikes``        = :math:`L_{10}[k]`, lit I10 pixels = the SNN's input spikes
 * ``synaptic_ops``        = :math:`n\,L_{10}[k]` (dense fan-out: every input reaches all n neurons,
   zero weights included, as a dense synapse memory processes them)

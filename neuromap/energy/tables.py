@@ -71,7 +71,7 @@ def andpool_range_table(run_dir=None, profile="cmos14nm", *, counters: Counters 
          "label": "paper's 2-3 nJ: 3600 x 100 x 6 T x 1 fJ", "gates": 3600 * 100,
          "transistors": 3600 * 100 * 6, "c_transistor_f": None, "vdd_v": None, "activity": 1.0,
          "energy_per_frame_j": 3600 * 100 * 6 * 1e-15, "energy_per_frame_low_j": 3600 * 100 * 6 * 1e-15,
-         "energy_per_frame_high_j": 3600 * 100 * 6 * 1e-15, "source": "DESIGN.md sec. 3: the only reading that reaches 2-3 nJ"},
+         "energy_per_frame_high_j": 3600 * 100 * 6 * 1e-15, "source": "docs/design.md sec. 3: the only reading that reaches 2-3 nJ"},
     ]
     full = {w: 2 * blocks * g * lg.gate_toggle_energy(w) + 2 * blocks * bi * lg.input_toggle_energy(w)
             for w in ("typical", "low", "high")}

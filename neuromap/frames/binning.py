@@ -1,6 +1,6 @@
 r"""Events -> binary frames, in one call (:func:`bin_events`) or incrementally (:class:`FrameStream`).
 
-Definition (the contract of DESIGN.md sec. 5). For events :math:`e_i = (t_i, x_i, y_i, p_i)`, a
+Definition (the contract of docs/design.md sec. 5). For events :math:`e_i = (t_i, x_i, y_i, p_i)`, a
 window :math:`\Delta` (``window_us``) and a region of interest :math:`(x_0, y_0, w, h)`:
 
 .. math::

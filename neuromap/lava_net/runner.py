@@ -1,6 +1,6 @@
 """Supervised Lava runs: a Lava simulation that always ends, says why, and leaves nothing behind.
 
-Lava 0.10 (measured, DESIGN.md Sec. 4) forks one worker per process model and talks through POSIX
+Lava 0.10 (measured, docs/design.md sec. 4) forks one worker per process model and talks through POSIX
 shared memory; a model that raises in the middle of a network makes ``run()`` hang forever,
 ``stop()`` can hang after an error, the real traceback is only logged at INFO level, and killing
 the wrong way leaks workers or ``/dev/shm/psm_*`` segments. :func:`run_supervised` therefore runs

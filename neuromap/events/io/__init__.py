@@ -48,7 +48,7 @@ sorted (``neuromap.events.sort_events``) if the order really is meaningless. Thi
 so there a decrease reads as a forward jump of about 2**32 us: a jump of 2**31 us or more between
 consecutive events is refused as "not time-sorted" too.)
 
-**Wall-clock timestamps.** Frames are counted from t = 0 (DESIGN.md section 5), but cameras often
+**Wall-clock timestamps.** Frames are counted from t = 0 (docs/design.md sec. 5), but cameras often
 stamp events with microseconds since 1970 (DV's AEDAT4, ROS conversions). When the first event of a
 file without a stored neuromap duration is at or after 2**40 us (12.7 days), every timestamp is
 shifted so that the first event is at t = 0, and the shift is kept in ``meta["t_origin_us"]``.

@@ -1,7 +1,7 @@
 """Lava ``Process`` classes and their ``ProcessModel`` s, and nothing else.
 
 Lava's compiler imports every ``.py`` file in the folder of a Process class while it looks for
-ProcessModels (DESIGN.md Sec. 4), so this folder holds one module, :mod:`.procs`:
+ProcessModels (docs/design.md sec. 4), so this folder holds one module, :mod:`.procs`:
 
 - ``FrameSource`` / ``PackedFrameSource`` (stream frames and leg labels into a network, one frame
   per step, packed bits for large frames), ``BitUnpack``, ``SpikeSink`` (streams any port to an
