@@ -15,6 +15,7 @@ command that made it.
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import json
 import os
 import shutil
@@ -117,6 +118,10 @@ class OutLock:
         self.release()
 
 
+#: The command line being run (set by :func:`neuromap.cli.main`); provenance falls back to sys.argv.
+COMMAND: contextvars.ContextVar = contextvars.ContextVar("neuromap_command", default=None)
+
+
 def provenance(command: Optional[list] = None) -> dict:
     """What made an output folder: neuromap's version, Python's, the versions of the installed
     :data:`PROVENANCE_PACKAGES` and the command line (``sys.argv`` unless given). No time stamp,
@@ -131,6 +136,8 @@ def provenance(command: Optional[list] = None) -> dict:
             pkgs[name] = metadata.version(name)
         except metadata.PackageNotFoundError:
             continue
+    if command is None:
+        command = COMMAND.get()
     argv = list(sys.argv) if command is None else [str(a) for a in command]
     if argv and argv[0].endswith(("__main__.py", "/neuromap")):
         argv[0] = "neuromap"

@@ -71,11 +71,11 @@ def _on_sigterm(signum, frame):
 
 
 @contextlib.contextmanager
-def _command_context(args):
+def _command_context(args, argv):
     """Memory budget, read options, warnings as one line, SIGTERM as Ctrl-C, the --out lock."""
     from neuromap import memory
     from neuromap.events.io import read_options
-    from neuromap.atomic import OutLock
+    from neuromap.atomic import COMMAND, OutLock
 
     memory.set_limit(None if args.max_memory is None else memory.parse_size(args.max_memory))
     seen = set()
@@ -92,6 +92,7 @@ def _command_context(args):
     except ValueError:   # not the main thread: leave signals alone
         pass
     lock = OutLock(args.out) if isinstance(getattr(args, "out", None), str) else None
+    token = COMMAND.set(["neuromap"] + [str(a) for a in (sys.argv[1:] if argv is None else argv)])
     try:
         with warnings.catch_warnings(), \
                 read_options(getattr(args, "sensor", None), getattr(args, "t0", "zero") or "zero"):
@@ -102,6 +103,7 @@ def _command_context(args):
     finally:
         if lock is not None:
             lock.release()
+        COMMAND.reset(token)
         memory.set_limit(None)
         if old_term is not None:
             signal.signal(signal.SIGTERM, old_term)
@@ -110,7 +112,7 @@ def _command_context(args):
 def main(argv: list[str] | None = None) -> int:
     try:
         args = build_parser().parse_args(argv)
-        with _command_context(args):
+        with _command_context(args, argv):
             rc = args.func(args)
         return int(rc or 0)
     except ToolError as exc:  # a backend failed, a deadline passed: exit 3 (before UserError)

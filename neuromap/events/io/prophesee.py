@@ -234,7 +234,14 @@ def _own_header(encoding: str) -> bytes:
 
 
 def _date() -> str:
-    return time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime())
+    """The header's date: ``SOURCE_DATE_EPOCH`` (the reproducible-builds convention) if set, else
+    1970-01-01, so that the same recording always gives the same bytes (the date a neuromap-written
+    file could honestly carry is the data's, which neuromap does not know)."""
+    try:
+        epoch = int(os.environ.get("SOURCE_DATE_EPOCH", "0"))
+    except ValueError:
+        epoch = 0
+    return time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime(epoch))
 
 
 def write_dat(rec: Recording, path: Path) -> None:
