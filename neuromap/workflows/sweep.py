@@ -180,7 +180,7 @@ def load_spec(path) -> Spec:
     for p in pose_names:
         if p not in poses:
             raise UserError(f"{src}: grid.pose {p!r} is not defined (define [poses.{p}] or use 'centre')")
-    from neuromap.workflows.demo import TEST_GAITS
+    from neuromap.workflows.conditions import TEST_GAITS
 
     gaits = values("gait", "tripod")
     for g in gaits:
@@ -262,7 +262,7 @@ def _done(d: Path, marker: str) -> bool:
 
 def task_recordings(out: str, seed: int, noise_hz: float, centre, rotation_deg: float) -> dict:
     """Render the training recording and the re-cut test recordings of one (seed, noise, pose)."""
-    from neuromap.workflows.demo import Condition, _slug as demo_slug, make_recordings
+    from neuromap.workflows.conditions import Condition, make_recordings, slug as demo_slug
 
     final = Path(out)
     if not _done(final, "done.json"):
