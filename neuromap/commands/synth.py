@@ -8,9 +8,7 @@ paper's way instead: REC (with its truth file) is cut into per-leg pieces that a
 from __future__ import annotations
 
 import math
-import os
 import sys
-import tempfile
 from pathlib import Path
 
 from neuromap.errors import UserError
@@ -58,9 +56,8 @@ def parse_centre(text):
 
 
 def run(args) -> int:
-    from neuromap.events.io import format_for, read_recording, write_recording
+    from neuromap.events.io import format_for
     from neuromap.events.synth import gaits
-    from neuromap.events.truth import load_truth, truth_path
 
     out = Path(args.out)
     fmt = format_for(out)
@@ -83,47 +80,13 @@ def run(args) -> int:
             raise UserError(f"--{name} must be a {'positive' if name == 'cycle' else 'non-negative'} number of seconds")
     centre = parse_centre(args.centre)
 
-    if args.recut_from:
-        from neuromap.events.synth.edit import recut
+    from neuromap.workflows.synth import synth_to_file
 
-        src = read_recording(args.recut_from)
-        truth_src = load_truth(args.recut_from, required=True)
-        rec, truth = recut(src, truth_src, g, args.loops)
-    else:
-        from neuromap.events.synth import synthesize
-
-        gaits.schedule(g, args.loops, args.cycle, args.pause)   # timing problems before any work
-        rec, truth = synthesize(g, loops=args.loops, seed=args.seed, noise_hz=args.noise_hz, centre=centre,
-                                rotation=math.radians(args.rotation), cycle_s=args.cycle, pause_s=args.pause,
-                                texture=0.0 if args.no_texture else 0.12,
-                                uneven_lighting=not args.even_lighting, hot_pixels=not args.no_hot_pixels)
-
-    # write both files under temporary names, then rename: all or nothing
-    tpath = truth_path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_rec = tempfile.mkstemp(prefix=f".{out.name}.", suffix=out.suffix, dir=out.parent)
-    os.close(fd)
-    fd, tmp_truth = tempfile.mkstemp(prefix=f".{tpath.name}.", suffix=".json", dir=out.parent)
-    os.close(fd)
-    try:
-        write_recording(rec, tmp_rec)
-        import json
-
-        Path(tmp_truth).write_text(json.dumps(truth.to_json(), indent=1) + "\n")
-        if args.preview:
-            from neuromap.events.synth.preview import plot_preview
-
-            plot_preview(rec, truth, args.preview)
-        mask = os.umask(0)
-        os.umask(mask)
-        for f in (tmp_rec, tmp_truth):
-            os.chmod(f, 0o666 & ~mask)
-        os.replace(tmp_rec, out)
-        os.replace(tmp_truth, tpath)
-    finally:
-        for f in (tmp_rec, tmp_truth):
-            if os.path.exists(f):
-                os.unlink(f)
+    rec, truth, tpath = synth_to_file(out, g, loops=args.loops, seed=args.seed, noise_hz=args.noise_hz, centre=centre,
+                                      rotation_deg=args.rotation, cycle_s=args.cycle, pause_s=args.pause,
+                                      texture=not args.no_texture, uneven_lighting=not args.even_lighting,
+                                      hot_pixels=not args.no_hot_pixels, recut_from=args.recut_from,
+                                      preview=args.preview)
     dur = rec.duration_us / 1e6
     print(f"wrote {out}: {len(rec):,} events, {dur:g} s ({len(rec) / max(dur, 1e-9):,.0f} events/s), "
           f"gait {truth.params.get('gait')}, {len(truth.movements)} movements; truth {tpath}", file=sys.stdout)
