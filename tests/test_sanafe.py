@@ -159,3 +159,31 @@ def test_long_idle_tail_difference_is_explained(tmp_path):
     assert r.spikes["identical_to_lava_fixed"]
     assert r.run_explained["extra_updates"] > 0 and r.run_rel_diff < -0.01 and not r.run_passed
     assert abs(r.run_explained["residual_rel"]) < 1e-9 and r.passed
+
+
+def test_stress_case_overflow_is_explained(tmp_path):
+    """Issue 11's stress case (dense weights in [0, 5], 30 % of inputs lit in bursts, 3-step refractory):
+    Loihi 1's 24-bit u overflows, SANA-FE's double does not; the energy still agrees within 1 %."""
+    from neuromap.rundir import load_trained
+
+    rng = np.random.default_rng(7)
+    side, T = 300, 80
+    N = (side // 10) ** 2
+    text = (ROOT / "models" / "hexapod_gait.toml").read_text()
+    text = re.sub(r'(?m)^roi = "auto".*$', f"roi = [0, 0, {side}, {side}]", text)
+    text = re.sub(r"(?m)^refractory = .*$", "refractory = 0.12", text)
+    md = tmp_path / "model"
+    md.mkdir()
+    (md / "model.toml").write_text(text)
+    np.savez(md / "weights.npz", w=rng.uniform(0, 5.0, (6, N)))
+    act = np.zeros(T, bool)
+    for k in (5, 30, 55):
+        act[k:k + 6] = True
+    s = (rng.random((T, N)) < 0.3) & act[:, None]
+    cfg, w = load_trained(md)
+    fx = fixed_point_run(s, cfg, w)
+    d = write_run(tmp_path / "run", s, 100 * s.sum(axis=1) + 50, fx.spikes, movements=3, extra={"model": str(md)})
+    r = sanafe_check(d)
+    assert fx.overflowed > 0 and r.spikes["lava_fixed_overflowed_neuron_steps"] == fx.overflowed
+    assert not r.mapping_passed and r.spikes["sanafe"] > r.spikes["lava_fixed"] and "overflowed" in r.spikes["explanation"]
+    assert r.pricing_passed and abs(r.rel_diff_total) < 1e-9 and r.passed and abs(r.run_rel_diff) < 0.01

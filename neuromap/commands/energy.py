@@ -52,6 +52,10 @@ def run(args) -> int:
         msg += (f"; SANA-FE's own simulation {fmt_j(sc['total_sanafe_j'])} vs the accounting "
                 f"{fmt_j(sc['run_accounting_j'])}: {'agrees' if sc['passed'] else 'DISAGREES'} "
                 f"({sc['run_rel_diff']:+.2%}; pricing {sc['rel_diff_total']:.1e}; spikes "
-                f"{sc['spikes']['sanafe']} vs lava-fixed {sc['spikes']['lava_fixed']})")
+                f"{sc['spikes']['sanafe']} vs lava-fixed {sc['spikes']['lava_fixed']}"
+                + ("" if sc["mapping_passed"] else
+                   f", differ: {sc['spikes']['lava_fixed_overflowed_neuron_steps']} overflowed Loihi neuron-steps"
+                   if sc["spikes"].get("lava_fixed_overflowed_neuron_steps") else ", differ: see sanafe_check.json")
+                + ")")
     print(f"{msg}; wrote {args.out}", file=sys.stderr)
     return 0

@@ -3,11 +3,12 @@ r"""Which neuron-steps a Loihi core updates: the fixed-point (CUBA) twin of a ru
 A Loihi compartment is serviced every step; it is *updated* (the energy of an active neuron)
 when it has state to change. SANA-FE's Loihi soma (``loihi_lif``, sanafe 2.2.9, measured) charges
 ``energy_update_neuron`` in step k exactly when a synaptic event reaches the neuron in step k (any
-weight, zero included) or its membrane potential entering the step is non-zero:
+weight, zero included), its membrane potential entering the step is non-zero, or it fires (a neuron
+whose refractory clamp just ended can fire from its current alone):
 
 .. math::
 
-    A[k] = \sum_j \big[\,L_{10}[k] > 0 \;\lor\; v_j[k-1] \ne 0\,\big]
+    A[k] = \sum_j \big[\,L_{10}[k] > 0 \;\lor\; v_j[k-1] \ne 0 \;\lor\; \mathrm{spike}_j[k]\,\big]
 
 (dense fan-out: every input spike reaches all n neurons). With the model's slow membrane
 (tau = 4 s) a neuron that received input keeps a non-zero v for hundreds of steps, so counting
@@ -37,6 +38,15 @@ class FixedPointRun:
     spikes: np.ndarray       # (T, n) bool
     v: np.ndarray            # (T, n) int64, after each step
     model_dir: str
+    u: np.ndarray | None = None   # (T, n) int64, after each step
+
+    @property
+    def overflowed(self) -> int:
+        """Neuron-steps whose 24-bit state wrapped (u or v negative: with excitatory weights only an
+        overflow of u past 2^23 makes them so)."""
+        if self.u is None:
+            return 0
+        return int(((self.u < 0) | (self.v < 0)).sum())
 
 
 def model_of(run_dir) -> tuple[object, np.ndarray, str]:
@@ -65,16 +75,18 @@ def fixed_point_run(s: np.ndarray, cfg, w: np.ndarray, model_dir: str = "") -> F
 
     m = map_model(cfg, w)
     mant = m.quantize(w)
-    spikes, _u, v = loihi_run(np.asarray(s, dtype=bool), mant, m)
-    return FixedPointRun(m, mant, spikes, v, model_dir)
+    spikes, u, v = loihi_run(np.asarray(s, dtype=bool), mant, m)
+    return FixedPointRun(m, mant, spikes, v, model_dir, u)
 
 
-def active_updates(s: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Per-frame count of updated neurons (module docstring): input this step or v entering it non-zero."""
+def active_updates(s: np.ndarray, v: np.ndarray, spikes: np.ndarray | None = None) -> np.ndarray:
+    """Per-frame count of updated neurons (module docstring): input this step, v entering it non-zero, or a spike."""
     s = np.asarray(s, dtype=bool).reshape(len(s), -1)
     v = np.asarray(v)
     n = v.shape[1]
     prev_nonzero = np.zeros_like(v, dtype=bool)
     prev_nonzero[1:] = v[:-1] != 0
+    if spikes is not None:
+        prev_nonzero |= np.asarray(spikes, dtype=bool)
     has_input = s.any(axis=1)
     return np.where(has_input, n, prev_nonzero.sum(axis=1)).astype(np.int64)

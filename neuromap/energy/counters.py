@@ -141,10 +141,10 @@ def collect(run_dir: str | Path) -> Counters:
         except UserError as exc:
             meta["active_updates"] += f"; {exc}"
         else:
-            active = active_updates(inp, fx.v)
+            active = active_updates(inp, fx.v, fx.spikes)
             nonzero = (inp.astype(np.int64) @ (fx.mantissas > 0).sum(axis=0).astype(np.int64)).astype(np.int64)
-            meta["active_updates"] = (f"Loihi fixed-point state of model {mdir}: input in the step or v != 0 "
-                                      "entering it (neuromap.energy.activity)")
+            meta["active_updates"] = (f"Loihi fixed-point state of model {mdir}: input in the step, v != 0 "
+                                      "entering it, or a spike (neuromap.energy.activity)")
             meta["fixed_point"] = fx
     if nonzero is None:
         nonzero = n_neurons * i10

@@ -29,8 +29,8 @@ Checks (:func:`sanafe_check`):
   :func:`neuromap.loihi.mapping.loihi_run`, same weights and inputs), and against the run's own
   spikes (whatever backend made them) for information;
 * **pricing**: the profile's closed form (:mod:`neuromap.energy.account`) on SANA-FE's activity
-  (its output spikes; its updated neurons, per its rule: an input this step or a non-zero
-  potential entering it, read from its potential trace) against SANA-FE's energy, per component
+  (its output spikes; its updated neurons, per its rule: an input this step, a non-zero
+  potential entering it or a spike, read from its potential and spike traces) against SANA-FE's energy, per component
   (synapse, dendrite, soma, network) and in total, within ``tol`` (1 %);
 * **run**: the profile's accounting of the run itself (its counters, neuron updates from the Loihi
   fixed-point state) beside SANA-FE's total.
@@ -182,10 +182,10 @@ def simulate(s: np.ndarray, mant: np.ndarray, m, *, hops_ew: int = 0, hops_ns: i
                     fired[t, addr.neuron_offset] = True
                     clamp[addr.neuron_offset] = p["refractory_steps"]
     energy["soma"] -= preroll
-    # SANA-FE step t + 1 integrates frame t; its update rule: input this step or potential != 0 entering it
+    # SANA-FE step t + 1 integrates frame t; its update rule: input this step, potential != 0 entering it, or a spike
     v = pot[1:]
     prev = np.vstack([pot[:1], pot[1:-1]]) if T else pot[:0]
-    updated = np.where(s.any(axis=1), n, (prev != 0).sum(axis=1)).astype(np.int64)
+    updated = np.where(s.any(axis=1), n, ((prev != 0) | fired[1:]).sum(axis=1)).astype(np.int64)
     mapping = {"input_cores": sorted(set(in_cores)), "snn_core": snn_core, "snn_tile": snn_core // CORES_PER_TILE,
                "hops_ew": hops_ew, "hops_ns": hops_ns, "architecture": "sanafe.load_loihi() (examples/loihi.yaml)"}
     return SanafeSim(energy, preroll, fired[1:], v, updated, hops, T + 1, p, mapping)
@@ -327,7 +327,12 @@ def sanafe_check(run_dir, profile="loihi1-sanafe", *, tol: float = 0.01, sim: Sa
               "identical_to_lava_fixed": bool(not diff.any()),
               "identical_to_run": bool(np.array_equal(sim.spikes, c.output_spikes)),
               "per_neuron_sanafe": sim.spikes.sum(axis=0).tolist(), "per_neuron_lava_fixed": fx.spikes.sum(axis=0).tolist(),
+              "lava_fixed_overflowed_neuron_steps": fx.overflowed,
               "explanation": ("" if not diff.any() else
+                              f"the Loihi 1 integer state overflowed in {fx.overflowed} neuron-steps (24-bit u wrapped "
+                              "past 2^23 to negative values: the input is beyond the CUBA mapping's range); SANA-FE's "
+                              "double precision does not overflow, so it fires as the mapping intends and Loihi 1 does not"
+                              if fx.overflowed else
                               "SANA-FE integrates in double precision, Loihi truncates u and v to integers each "
                               "step: a potential within a few units of the threshold can cross it in one and not "
                               "the other")}
