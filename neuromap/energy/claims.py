@@ -43,7 +43,7 @@ def factor_text(v: float, lo: float, hi: float) -> tuple[float, str]:
     return 1.0, "within"
 
 
-def _sum(e: Energy, what: str) -> tuple[float, float, float]:
+def claim_sum(e: Energy, what: str) -> tuple[float, float, float]:
     def lines(pred):
         ls = [ln for ln in e.lines if pred(ln)]
         return (sum(ln.energy_j for ln in ls), sum(ln.energy_low_j for ln in ls), sum(ln.energy_high_j for ln in ls))
@@ -146,9 +146,9 @@ def judge_claims(run_dir, profiles=SNN_PROFILES + ("cmos14nm",), *, counters: Co
                 if what.startswith("stages"):
                     v, vl, vh = bands["total"]
                 else:
-                    v, vl, vh = _sum(e, what)
-                    _, vl2, _ = _sum(scenario_energy_low(c, prof, scen, "low", power), what)
-                    _, _, vh2 = _sum(scenario_energy_low(c, prof, scen, "high", power), what)
+                    v, vl, vh = claim_sum(e, what)
+                    _, vl2, _ = claim_sum(scenario_energy_low(c, prof, scen, "low", power), what)
+                    _, _, vh2 = claim_sum(scenario_energy_low(c, prof, scen, "high", power), what)
                     vl, vh = min(vl, vl2), max(vh, vh2)
                 div = float(c.movements) if scope == "movement" else _applications(e)
                 if what == "andpool_switching" and v == 0 and vh == 0:

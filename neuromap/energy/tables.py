@@ -82,10 +82,10 @@ def andpool_range_table(run_dir=None, profile="cmos14nm", *, counters: Counters 
                  "energy_per_frame_low_j": full["low"], "energy_per_frame_high_j": full["high"],
                  "source": f"{lg.c_transistor.source}; {lg.vdd.source}"})
     if c is not None:
-        from neuromap.energy.claims import _sum
+        from neuromap.energy.claims import claim_sum
 
         e = account(c, prof)
-        sw = _sum(e, "andpool_switching")
+        sw = claim_sum(e, "andpool_switching")
         T = max(c.n_frames, 1)
         a_typ = sw[0] / T / full["typical"] if full["typical"] else 0.0
         rows.append({"scenario": f"{prof.name} on this run's activity (mean per frame)",
@@ -217,6 +217,8 @@ def stages_table(c: Counters, profiles=SNN_PROFILES, scenarios=("this-run", "pap
                 except UserError:
                     st = (math.nan,) * 3
                     inside = False
+                if prof.static is None:
+                    st = (math.nan,) * 3
                 key = f"static_{power.replace('-', '_')}"
                 r[f"{key}_j"], r[f"{key}_j_low"], r[f"{key}_j_high"] = (x / M for x in st)
             r["static_inside_unit_energies"] = bool(prof.static is not None and prof.static.inside_unit_energies)
