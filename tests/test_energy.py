@@ -219,6 +219,9 @@ def test_report_tables_and_figures(tmp_path):
     assert np.isnan(st.loc[("paper-unit-prices", "this-run"), "ingestion_j"])
     assert st.loc[("loihi1", "this-run"), "snn_j"] == pytest.approx(2431.7 * PJ / 3)
     assert st.loc[("loihi1", "this-run"), "static_always_on_j"] == pytest.approx(0.1 * 0.2 / 3)
+    lo1 = st.loc[("loihi1", "this-run")]
+    assert lo1.stages_total_gated_j < lo1.stages_total_j and lo1.static_gated_j == pytest.approx(0.1 * 5e-6 / 3)
+    assert np.isnan(st.loc[("paper-unit-prices", "this-run"), "static_always_on_j"])
     assert list(t["totals"].profile) == list(SHIPPED)
     assert t["totals"].set_index("profile").loc["loihi1", "snn_j"] == pytest.approx(2431.7 * PJ, abs=1e-15)
     bd = breakdown_table(runs[0])

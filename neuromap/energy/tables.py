@@ -204,6 +204,12 @@ def stages_table(c: Counters, profiles=SNN_PROFILES, scenarios=("this-run", "pap
                 t, lo, hi = b[g] if g in prof.groups else (math.nan,) * 3
                 r[f"{g}_j"], r[f"{g}_j_low"], r[f"{g}_j_high"] = t / M, lo / M, hi / M
             r["stages_total_j"], r["stages_total_j_low"], r["stages_total_j_high"] = (x / M for x in b["total"])
+            try:   # power-gated between frames: the Andpool logic leaks only for its busy time (the bitmap all frame)
+                _, bg = scenario_energy(c, prof, scen, power="gated")
+                g = bg["total"]
+            except UserError:
+                g = (math.nan,) * 3
+            r["stages_total_gated_j"], r["stages_total_gated_j_low"], r["stages_total_gated_j_high"] = (x / M for x in g)
             for power in ("always-on", "cores", "gated"):
                 try:
                     _, bs = scenario_energy(c, prof, scen, include_static=True, power=power)

@@ -195,7 +195,7 @@ def plot_baselines(stages, baselines, path=None, *, scenario: str = "this-run"):
         hi.append(r["stages_total_j_high"])
         inside = bool(r.get("static_inside_unit_energies"))
         st.append(np.nan if inside else r["stages_total_j"] + r["static_always_on_j"])
-        gated.append(np.nan if inside else r["stages_total_j"] + r["static_gated_j"])
+        gated.append(np.nan if inside else r["stages_total_gated_j"] + r["static_gated_j"])
     nb = len(names)
     for _, r in baselines.iterrows():
         names.append(f"baseline: {r['baseline']}")
@@ -211,7 +211,7 @@ def plot_baselines(stages, baselines, path=None, *, scenario: str = "this-run"):
     ax.barh(y, t, color=colors)
     ax.errorbar(t, y, xerr=[t - lo, hi - t], fmt="none", ecolor="k", capsize=3)
     ax.plot(st, y, "o", mfc="none", mec="k", label="+ chip static power, always on")
-    ax.plot(gated, y, "x", color="k", label="+ chip static power, gated between frames")
+    ax.plot(gated, y, "x", color="k", label="power-gated between frames (Andpool logic and chip)")
     for i, v in enumerate(t):
         ax.text(hi[i] * 1.3, i, _fmt_j(v), va="center", fontsize=7)
     ax.axvline(1e-6, color="tab:red", ls="--", lw=0.8, label="paper: sub-µJ per leg movement")
