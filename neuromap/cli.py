@@ -25,7 +25,10 @@ import warnings
 from neuromap.errors import ToolError, UserError
 
 #: Subcommands, in the order they are listed by --help (module name in neuromap.commands).
-COMMANDS = ("synth", "info", "train", "imitate", "validate", "energy", "report", "demo", "sweep", "animate")
+COMMANDS = ("synth", "info", "train", "imitate", "validate", "energy", "report", "demo", "sweep", "animate",
+            "export", "import")
+#: Command -> module in neuromap.commands, where the command name is a Python keyword.
+MODULES = {"import": "import_"}
 #: Commands that read event recordings (they take --sensor and --t0).
 READERS = ("synth", "info", "train", "imitate", "validate")
 
@@ -42,10 +45,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"neuromap {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for name in COMMANDS:
+        modname = f"neuromap.commands.{MODULES.get(name, name)}"
         try:
-            mod = importlib.import_module(f"neuromap.commands.{name}")
+            mod = importlib.import_module(modname)
         except ModuleNotFoundError as exc:
-            if exc.name == f"neuromap.commands.{name}":
+            if exc.name == modname:
                 continue  # not built yet
             raise
         mod.add_parser(sub)

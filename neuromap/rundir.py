@@ -24,6 +24,10 @@ A **run directory** (``neuromap imitate REC --model MODEL_DIR --out RUN_DIR``) h
   bit-packed along x (``np.unpackbits(bits, axis=-1, count=width)``); for display only
   (``neuromap animate``), measured 290 kB for 12 s of video at 0.5 Hz/pixel noise
 
+A run of a network imported from NIR (``neuromap import``) also holds ``network_activity.npz``
+(per frame: ``synaptic_ops``, ``neuron_updates_active``, ``spikes`` of all populations,
+``neurons``; :func:`neuromap.snn.graph.activity`).
+
 A training directory is a run directory of phase ``train`` whose ``activity.npz`` covers one pass
 (``frames_per_loop``) while ``n_frames`` and ``spikes.csv`` span all ``loops`` passes.
 
@@ -45,6 +49,9 @@ from neuromap.errors import UserError
 #: Files without which a directory has no activity counters.
 COUNTER_FILES = ("summary.json", "activity.npz")
 ACTIVITY_ARRAYS = ("events_per_frame", "i0_lit_per_frame", "i10_lit_per_frame")
+#: A test run of a network imported from NIR: its own per-frame work (neuromap.snn.graph.activity).
+NETWORK_ACTIVITY_FILE = "network_activity.npz"
+NETWORK_ACTIVITY_ARRAYS = ("synaptic_ops", "neuron_updates_active", "spikes", "neurons")
 
 
 # ---- writing ---------------------------------------------------------------------------------
@@ -131,9 +138,10 @@ def test_summary(run, cfg, pre, *, backend: str, recording, model_dir, truth, st
     return summary
 
 
-def write_run_dir(out, run, cfg, pre, *, summary: dict, student) -> None:
+def write_run_dir(out, run, cfg, pre, *, summary: dict, student, network_activity: dict | None = None) -> None:
     """Stage a test run directory's files into ``out`` (an :class:`~neuromap.atomic.OutputDir`);
-    the caller adds ``gait.png``."""
+    the caller adds ``gait.png``. ``network_activity`` (a network imported from NIR:
+    :func:`neuromap.snn.graph.activity`) goes into ``network_activity.npz``."""
     import pandas as pd
 
     from neuromap.atomic import save_npz
@@ -143,6 +151,8 @@ def write_run_dir(out, run, cfg, pre, *, summary: dict, student) -> None:
     save_npz(out.path("input_spikes.npz"), s=pre.flat)
     save_npz(out.path("traces.npz"), v=run.v, g=run.g)
     save_activity(pre, out.path("activity.npz"))
+    if network_activity is not None:
+        save_npz(out.path(NETWORK_ACTIVITY_FILE), **network_activity)
     if pre.preview is not None:  # display copy of the ROI event frames (neuromap animate)
         from neuromap.preprocess import preview_pool
 
@@ -178,6 +188,7 @@ class RunDir:
     synapse_updates: int = 0
     input_spikes_file: Path | None = None
     meta: dict = field(default_factory=dict)
+    network_activity: dict | None = None   # NETWORK_ACTIVITY_ARRAYS -> (n_frames,) int64, or None
 
     @property
     def n_blocks(self) -> int:
@@ -320,12 +331,24 @@ def read_run_dir(run_dir: str | Path) -> RunDir:
         isp_file = isp
 
     spikes = _load_spikes(run_dir / "spikes.csv", n_frames, n_neurons)
+    net_act = None
+    nap = run_dir / NETWORK_ACTIVITY_FILE
+    if phase == "test" and nap.is_file():
+        net_act = _load_npz(nap, NETWORK_ACTIVITY_ARRAYS)
+        for key, arr in net_act.items():
+            if arr.shape != (n_frames,) or arr.dtype.kind not in "iu" or (arr.size and arr.min() < 0):
+                _bad(nap, f"'{key}' must be ({n_frames},) non-negative integers")
+            net_act[key] = arr.astype(np.int64)
+        if np.any(net_act["neuron_updates_active"] > net_act["neurons"]):
+            _bad(nap, "more active neurons than neurons in some frame")
+        if np.any(net_act["spikes"] < spikes.sum(axis=1)):
+            _bad(nap, "fewer spikes than spikes.csv's output spikes in some frame")
     wu = _int(s, "weight_updates", sp, default=0) if phase == "train" else 0
     su = _int(s, "synapse_updates", sp, default=wu * n_inputs) if phase == "train" else 0
     return RunDir(path=run_dir, summary=s, phase=phase, dt=float(dt), n_frames=n_frames, frames_per_loop=per_loop,
                   loops=loops, n_neurons=n_neurons, n_inputs=n_inputs, and_block=b, roi=tuple(roi),
                   movements=movements, gait=gait, activity=arrs, spikes=spikes, weight_updates=wu,
-                  synapse_updates=su, input_spikes_file=isp_file)
+                  synapse_updates=su, input_spikes_file=isp_file, network_activity=net_act)
 
 
 def input_spikes(run_dir: str | Path) -> np.ndarray:

@@ -33,6 +33,12 @@ Activity model (per 40 ms frame k; N inputs, n neurons, B Andpool blocks of b x 
   ``neuron_updates_inactive`` (the compartment is still serviced: access only). Their sum is n.
 * ``output_spikes``       = spikes of the n neurons at step k
 
+A test run of a network imported from NIR (``neuromap import``; ``network_activity.npz``) counts its
+own work instead: ``synaptic_ops`` = the non-zero fan-out of every input and population spike
+(recurrent ones included), ``neuron_updates`` = all its neurons, ``neuron_updates_active`` = those
+that received a synaptic event or fired, ``output_spikes`` = the spikes of every population (each is
+routed on the chip); the Andpool counters are the same as above.
+
 Run-level (not per frame): ``synapse_updates`` (training: each learning step rewrites the labelled
 neuron's N weights, ``summary.json`` ``weight_updates`` x N), ``movements`` (ground-truth leg
 movements, when known) and ``gait_cycles`` = movements / n (each leg moves once per cycle in the
@@ -127,7 +133,7 @@ def collect(run_dir: str | Path) -> Counters:
     active = np.where(has_input, n_neurons, n_out).astype(np.int64)
     meta["active_updates"] = "input or spike in the step (no Loihi state: the run's model was not used)"
     nonzero = None
-    if r.phase == "test" and r.input_spikes_file is not None:
+    if r.phase == "test" and r.input_spikes_file is not None and r.network_activity is None:
         from neuromap.energy.activity import active_updates, fixed_point_run, model_of
         from neuromap.errors import UserError
         from neuromap.rundir import input_spikes
@@ -167,6 +173,14 @@ def collect(run_dir: str | Path) -> Counters:
         "neuron_updates": ones * n_neurons,
         "output_spikes": n_out,
     }
+    if r.network_activity is not None:  # a network imported from NIR: its own per-frame work
+        na = r.network_activity
+        pf["synaptic_ops"] = na["synaptic_ops"]
+        pf["neuron_updates"] = na["neurons"]
+        pf["neuron_updates_active"] = na["neuron_updates_active"]
+        pf["neuron_updates_inactive"] = na["neurons"] - na["neuron_updates_active"]
+        pf["output_spikes"] = na["spikes"]
+        meta["active_updates"] = "network_activity.npz: neurons that received a synaptic event or fired"
     rl = {"weight_updates": r.weight_updates, "synapse_updates": r.synapse_updates}
     return Counters(run_dir=r.path, phase=r.phase, dt=r.dt, n_frames=n_frames, n_neurons=n_neurons,
                     n_inputs=r.n_inputs, n_blocks=n_blocks, block_inputs=r.and_block ** 2, roi=r.roi, loops=loops,

@@ -32,29 +32,52 @@ def imitate_to_dir(recording, model_dir, out_dir, *, backend: str = "numpy", roi
 def _imitate(recording, model_dir, out_dir, *, backend: str, roi, andpool) -> dict:
     from neuromap.snn.lava_pipeline import andpool_summary, backend_for, check_andpool
 
-    cfg, w = load_trained(model_dir)
-    get_backend(backend)  # unknown name or missing package: before any work
-    if andpool is not None:
-        check_andpool(andpool)
-    if backend not in ("lava", "lava-fixed"):
-        backend_for(backend, None, None, cfg, andpool)  # raises if --andpool logic|neurons without Lava
+    from neuromap.nir.model import check_network_andpool, is_network_model, load_network_model
+    from neuromap.snn import graph
+
+    net = None
+    if is_network_model(model_dir):  # a network imported from NIR (neuromap import)
+        cfg, net = load_network_model(model_dir)
+        get_backend(backend)  # unknown name or missing package: before any work
+        andpool = check_network_andpool(andpool)
+        n_in = net.n_inputs
+    else:
+        cfg, w = load_trained(model_dir)
+        get_backend(backend)  # unknown name or missing package: before any work
+        if andpool is not None:
+            check_andpool(andpool)
+        if backend not in ("lava", "lava-fixed"):
+            backend_for(backend, None, None, cfg, andpool)  # raises if --andpool logic|neurons without Lava
+        n_in = w.shape[1]
     truth = load_truth(recording)
     pre = preprocess_path(recording, cfg, roi_from_arg(roi, recording, cfg.and_block))
-    if pre.flat.shape[1] != w.shape[1]:
+    if pre.flat.shape[1] != n_in:
         from neuromap.errors import UserError
 
-        raise UserError(f"region of interest {pre.roi} gives {pre.flat.shape[1]} inputs; the model has {w.shape[1]}")
-    be, form = backend_for(backend, recording, pre, cfg, andpool)
-    run = be.run(pre.flat, w, cfg)
+        raise UserError(f"region of interest {pre.roi} gives {pre.flat.shape[1]} inputs; the model has {n_in}")
+    if net is not None:
+        g = graph.runner(backend)(pre.flat, net)
+        run = graph.snn_run(g, net)
+        be, form, mapping = None, "host", getattr(g, "mapping", None)
+    else:
+        be, form = backend_for(backend, recording, pre, cfg, andpool)
+        run = be.run(pre.flat, w, cfg)
+        mapping = be.describe(cfg, w).get("mapping")
     student = simulate(run.spikes, cfg.dt, cycle_s=cfg.cpg_cycle, hip_amp=cfg.hip_amplitude,
                        lift_amp=cfg.lift_amplitude)
     summary = test_summary(run, cfg, pre, backend=backend, recording=recording, model_dir=model_dir, truth=truth,
                            student=student, latency_s=LATENCY_S,
                            gait_score=score(run.spikes, truth.movements, cfg.dt).to_dict() if truth is not None else None,
-                           mapping=be.describe(cfg, w).get("mapping"))
+                           mapping=mapping)
     summary["andpool"] = andpool_summary(be, form)
+    act = None
+    if net is not None:
+        act = graph.activity(g, net, pre.flat)
+        summary["network"] = {"source": "NIR (neuromap import)", "n_neurons_total": net.n_neurons,
+                              "output": net.output, "spikes": g.counts(),
+                              "synaptic_ops": int(act["synaptic_ops"].sum())}
     with OutputDir(out_dir) as out:
-        write_run_dir(out, run, cfg, pre, summary=summary, student=student)
+        write_run_dir(out, run, cfg, pre, summary=summary, student=student, network_activity=act)
         from neuromap.report.figures import gait_diagram
 
         gait_diagram(truth.movements if truth is not None else None, student, pre.n_frames * cfg.dt,

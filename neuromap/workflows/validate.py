@@ -12,6 +12,7 @@ from typing import Callable
 import numpy as np
 
 from neuromap.crossval.compare import compare
+from neuromap.crossval.layers import layer_agreement
 from neuromap.crossval.loihi_check import loihi_check
 from neuromap.report.crossval import write
 from neuromap.snn.backend import SnnRun
@@ -53,11 +54,22 @@ def _validate(recording, model_dir, out_dir, *, backends, roi, brian2_target, lo
         raise UserError(f"--backends: unknown backend(s) {', '.join(unknown)} (choose from {', '.join(BACKENDS)})")
     if len(set(backends)) < 2:
         raise UserError("--backends: name at least two different backends to compare")
-    cfg, w = load_trained(model_dir)
+    from neuromap.nir.model import check_network_andpool, is_network_model, load_network_model
+    from neuromap.snn import graph
+
+    net = None
+    if is_network_model(model_dir):  # a network imported from NIR: the same runs and comparisons
+        cfg, net = load_network_model(model_dir)
+        andpool = check_network_andpool(andpool)
+        n_in = net.n_inputs
+    else:
+        cfg, w = load_trained(model_dir)
+        n_in = w.shape[1]
     truth = load_truth(recording)
     frames, pre = input_frames(recording, cfg, roi_from_arg(roi, recording, cfg.and_block))
-    if frames.shape[1] != w.shape[1]:
-        raise UserError(f"region of interest {pre.roi} gives {frames.shape[1]} inputs; the model has {w.shape[1]}")
+    if frames.shape[1] != n_in:
+        raise UserError(f"region of interest {pre.roi} gives {frames.shape[1]} inputs; the model has {n_in}")
+    layers = {}
     from neuromap.snn.lava_pipeline import LAVA_BACKENDS, andpool_summary, backend_for, check_andpool
 
     if andpool is not None:
@@ -84,7 +96,12 @@ def _validate(recording, model_dir, out_dir, *, backends, roi, brian2_target, lo
 
                     rec_obj = read_recording(recording)
                 be, form = backend_for(name, rec_obj, pre, cfg, andpool)
-            r = be.run(frames, w, cfg, **kw)
+            if net is not None:
+                layers[name] = graph.runner(name)(frames, net)
+                r = graph.snn_run(layers[name], net)
+                be = None
+            else:
+                r = be.run(frames, w, cfg, **kw)
             pools[name] = andpool_summary(be, form)
         except DeadlinePassed:
             raise
@@ -94,7 +111,7 @@ def _validate(recording, model_dir, out_dir, *, backends, roi, brian2_target, lo
             continue
         timing[name] = time.perf_counter() - t0
         runs[name] = SnnRun(np.asarray(r.spikes, bool), np.asarray(r.v, np.float64), np.asarray(r.g, np.float64))
-        if name == "lava-fixed":
+        if name == "lava-fixed" and net is None:
             fixed_raw = r
         where = (f", Andpool {form} in Lava ({pools[name]['lava_processes']} Lava processes)"
                  if pools[name]["ran_in"] == "lava" else "")
@@ -102,8 +119,15 @@ def _validate(recording, model_dir, out_dir, *, backends, roi, brian2_target, lo
     if failures:
         raise ToolError(f"{len(failures)} backend(s) failed", lines=failures)
     movements = truth.movements if truth is not None else None
-    result = compare(runs, cfg.dt, movements=movements, v_thresh=cfg.v_thresh,
-                     refractory_steps=cfg.refractory_steps, notes=notes)
+    v_thresh, n_ref = cfg.v_thresh, cfg.refractory_steps
+    if net is not None:  # the output population's own (v_thresh only if one value for all neurons)
+        po = net.pop(net.output)
+        th = po.v_threshold
+        v_thresh = float(th[0]) if th is not None and np.ptp(th) == 0 else None
+        n_ref = po.refractory_steps
+    result = compare(runs, cfg.dt, movements=movements, v_thresh=v_thresh, refractory_steps=n_ref, notes=notes)
+    if net is not None:
+        result["network"] = layer_agreement(layers, net)
     result.update(recording=str(recording), model=str(model_dir), roi=list(pre.roi), n_inputs=int(frames.shape[1]),
                   input_spikes=int(frames.sum()), run_s=timing, andpool=pools,
                   brian2_target=(brian2_target or "numpy") if "brian2" in runs else None)
@@ -117,6 +141,7 @@ def _validate(recording, model_dir, out_dir, *, backends, roi, brian2_target, lo
             ("identical" if result["loihi_check"]["identical"] else "DIFFERENT") if result["loihi_check"].get("done")
             else result["loihi_check"]["why"]))
     elif loihi:
-        result["loihi_check"] = {"done": False, "why": "no lava-fixed run to check"}
+        result["loihi_check"] = {"done": False, "why": "a network imported from NIR has no brian2-loihi twin"
+                                 if net is not None else "no lava-fixed run to check"}
     write(out_dir, result, runs, movements=movements, title=f"Cross-validation: {Path(str(recording)).name}")
     return result

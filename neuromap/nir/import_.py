@@ -1,0 +1,437 @@
+r"""A NIR graph -> :class:`neuromap.snn.graph.Network` (and the Andpool it may start with).
+
+Supported nodes: ``Input``, ``Output``, ``Affine``, ``Linear``, ``Conv2d``, ``SumPool2d``,
+``Flatten`` (linear), ``CubaLIF``, ``CubaLI``, ``LIF``, ``LI``, ``IF`` (neurons) and ``Threshold``
+only as part of an Andpool. Linear nodes between two neuron nodes (or the input and a neuron node)
+are composed into one dense projection (the matrix of the chain, C-order flattening, biases
+carried through); fan-in from several sources sums. A graph that starts with
+``Input (1, H, W) -> SumPool2d(b, stride b) | Conv2d(ones b x b, stride b) -> Threshold(t)`` with
+:math:`b^2 - 1 \le t < b^2` is neuromap's Andpool (fires iff all :math:`b^2` pixels are lit): it is
+run by neuromap's own Andpool stage (``and_block = b``), and the network's input is its output.
+
+Anything else is refused with a :class:`~neuromap.errors.UserError` naming the node and why:
+unsupported node types (e.g. ``Delay``, ``Scale``, ``AvgPool2d``, ``Conv1d``, nested graphs),
+several inputs or outputs, an output not fed by a neuron node, per-neuron time constants, biases
+into current-based synapses, skip connections, recurrence other than within one depth.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from neuromap.errors import UserError
+from neuromap.snn.graph import Network, Population, Projection
+
+LINEAR = ("Affine", "Linear", "Conv2d", "SumPool2d", "Flatten")
+NEURONS = ("CubaLIF", "CubaLI", "LIF", "LI", "IF")
+SUPPORTED = ("Input", "Output", "Threshold") + LINEAR + NEURONS
+MAX_DENSE = 25_000_000  # weights per composed projection (dense float64: 200 MB)
+REFRACTORY_KEY = "neuromap_refractory_s"
+
+
+def read_graph(path):
+    """Read a ``.nir`` file (HDF5) with nir; an unreadable file is a UserError."""
+    import nir
+
+    try:
+        return nir.read(str(path), type_check=False)
+    except FileNotFoundError:
+        raise UserError(f"{path}: file not found") from None
+    except Exception as exc:  # noqa: BLE001 - h5py/nir raise many kinds for a bad file
+        msg = " ".join(str(exc).split())[:200]
+        raise UserError(f"{path}: not a readable NIR graph ({type(exc).__name__}: {msg})") from None
+
+
+def _meta(node) -> dict:
+    out = {}
+    for k, v in (getattr(node, "metadata", None) or {}).items():
+        if isinstance(v, bytes):
+            v = v.decode("utf8", "replace")
+        elif isinstance(v, np.ndarray) and v.shape == ():
+            v = v.item()
+        elif isinstance(v, np.generic):
+            v = v.item()
+        out[k] = v
+    return out
+
+
+def _pair(x, name, node) -> tuple:
+    a = np.asarray(x).reshape(-1)
+    if a.size == 1:
+        a = np.repeat(a, 2)
+    if a.size != 2:
+        raise UserError(f"node {node!r}: {name} must be one or two integers, got {x!r}")
+    return int(a[0]), int(a[1])
+
+
+def _shape(x) -> tuple:
+    return tuple(int(v) for v in np.asarray(x).reshape(-1))
+
+
+def _conv_matrix(in_shape, weight, stride, padding, dilation, groups, name):
+    """Dense matrix (C_out*H_out*W_out, C*H*W) of a 2-d convolution (cross-correlation, as torch)."""
+    import scipy.sparse as sp
+
+    if len(in_shape) == 2:
+        in_shape = (1,) + tuple(in_shape)
+    if len(in_shape) != 3:
+        raise UserError(f"node {name!r}: Conv2d/SumPool2d needs a (C, H, W) input, got {in_shape}")
+    C, H, W = in_shape
+    w = np.asarray(weight, dtype=np.float64)
+    if w.ndim != 4:
+        raise UserError(f"node {name!r}: weight must be (C_out, C_in/groups, kH, kW), got {w.shape}")
+    Co, Cg, kh, kw = w.shape
+    if groups < 1 or C % groups or Co % groups or Cg != C // groups:
+        raise UserError(f"node {name!r}: groups {groups} do not fit {C} input and {Co} output channels")
+    sh, sw = stride
+    dh, dw = dilation
+    if isinstance(padding, str):
+        if padding == "valid":
+            ph = pw = 0
+        else:  # "same" (stride 1)
+            ph, pw = (dh * (kh - 1)) // 2, (dw * (kw - 1)) // 2
+    else:
+        ph, pw = padding
+    Ho = (H + 2 * ph - dh * (kh - 1) - 1) // sh + 1
+    Wo = (W + 2 * pw - dw * (kw - 1) - 1) // sw + 1
+    if Ho < 1 or Wo < 1:
+        raise UserError(f"node {name!r}: output would be empty for input {in_shape}")
+    if Co * Ho * Wo * C * H * W > MAX_DENSE * 64:
+        raise UserError(f"node {name!r}: convolution of {in_shape} too large for neuromap's dense projections")
+    rows, cols, vals = [], [], []
+    oy, ox = np.meshgrid(np.arange(Ho), np.arange(Wo), indexing="ij")
+    oy, ox = oy.reshape(-1), ox.reshape(-1)
+    for co in range(Co):
+        g = co // (Co // groups)
+        for ci in range(Cg):
+            c = g * Cg + ci
+            for a in range(kh):
+                for b in range(kw):
+                    if w[co, ci, a, b] == 0:
+                        continue
+                    iy = oy * sh - ph + a * dh
+                    ix = ox * sw - pw + b * dw
+                    ok = (iy >= 0) & (iy < H) & (ix >= 0) & (ix < W)
+                    rows.append(co * Ho * Wo + (oy * Wo + ox)[ok])
+                    cols.append(c * H * W + (iy * W + ix)[ok])
+                    vals.append(np.full(int(ok.sum()), w[co, ci, a, b]))
+    n_out, n_in = Co * Ho * Wo, C * H * W
+    if rows:
+        m = sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n_out, n_in))
+        m = m.tocsr()
+    else:
+        m = sp.csr_matrix((n_out, n_in))
+    return m, (Co, Ho, Wo)
+
+
+def _linear_node(node, name, in_shape):
+    """(matrix (n_out, n_in) sparse or dense, bias (n_out,) or None, out_shape) of a linear node."""
+    import scipy.sparse as sp
+
+    t = type(node).__name__
+    n_in = int(np.prod(in_shape))
+    if t in ("Affine", "Linear"):
+        w = np.asarray(node.weight, dtype=np.float64)
+        if w.ndim != 2:
+            raise UserError(f"node {name!r}: {t} weight must be 2-d (out, in), got {w.shape}")
+        if w.shape[1] != n_in:
+            raise UserError(f"node {name!r}: {t} expects {w.shape[1]} inputs, gets {n_in} (shape {in_shape})")
+        b = None
+        if t == "Affine":
+            b = np.broadcast_to(np.asarray(node.bias, dtype=np.float64), (w.shape[0],)).copy()
+        return w, b, (w.shape[0],)
+    if t == "Flatten":
+        return sp.identity(n_in, format="csr"), None, (n_in,)
+    if t == "SumPool2d":
+        kh, kw = _pair(node.kernel_size, "kernel_size", name)
+        C = in_shape[0] if len(in_shape) == 3 else 1
+        w = np.zeros((C, 1, kh, kw))
+        w[:, 0] = 1.0
+        m, out = _conv_matrix(in_shape, w, _pair(node.stride, "stride", name), _pair(node.padding, "padding", name),
+                              (1, 1), C, name)
+        return m, None, out
+    if t == "Conv2d":
+        pad = node.padding
+        if isinstance(pad, (bytes, np.bytes_)):
+            pad = pad.decode()
+        if not isinstance(pad, str):
+            pad = _pair(pad, "padding", name)
+        m, out = _conv_matrix(in_shape, node.weight, _pair(node.stride, "stride", name), pad,
+                              _pair(node.dilation, "dilation", name), int(np.asarray(node.groups).reshape(-1)[0]), name)
+        b = np.asarray(node.bias, dtype=np.float64).reshape(-1)
+        bias = None
+        if b.size and np.any(b != 0):
+            if b.size != out[0]:
+                raise UserError(f"node {name!r}: bias has {b.size} values for {out[0]} channels")
+            bias = np.repeat(b, out[1] * out[2])
+        return m, bias, out
+    raise AssertionError(t)
+
+
+def _param(node, key, n, shape, name):
+    v = getattr(node, key, None)
+    if v is None:
+        return None
+    a = np.asarray(v, dtype=np.float64)
+    try:
+        return np.broadcast_to(a, shape).reshape(-1).astype(np.float64).copy() if a.size != n else a.reshape(-1).copy()
+    except ValueError:
+        raise UserError(f"node {name!r}: {key} of shape {a.shape} does not fit the node's {n} neurons") from None
+
+
+def _population(node, name, shape, dt) -> Population:
+    t = type(node).__name__
+    n = int(np.prod(shape))
+    P = lambda k: _param(node, k, n, shape, name)  # noqa: E731
+    if t in ("CubaLIF", "CubaLI"):
+        p = Population(name, t, n, r=P("r"), tau_syn=P("tau_syn"), tau_mem=P("tau_mem"), v_leak=P("v_leak"),
+                       w_in=P("w_in") if getattr(node, "w_in", None) is not None else np.ones(n))
+        if t == "CubaLIF":
+            p.v_threshold, p.v_reset = P("v_threshold"), P("v_reset")
+    elif t in ("LIF", "LI"):
+        p = Population(name, t, n, r=P("r"), tau_mem=P("tau"), v_leak=P("v_leak"))
+        if t == "LIF":
+            p.v_threshold, p.v_reset = P("v_threshold"), P("v_reset")
+    else:
+        p = Population(name, t, n, r=P("r"), v_threshold=P("v_threshold"), v_reset=P("v_reset"))
+    md = _meta(node)
+    if REFRACTORY_KEY in md:
+        ref = float(md[REFRACTORY_KEY])
+        if not ref >= 0 or not math.isfinite(ref):
+            raise UserError(f"node {name!r}: metadata {REFRACTORY_KEY} must be >= 0 seconds")
+        p.refractory_steps = int(round(ref / dt))
+    return p
+
+
+def _andpool(graph, inp: str, succ: dict) -> tuple | None:
+    """(block, threshold node name, out_shape) when the graph starts with neuromap's Andpool."""
+    nodes = graph.nodes
+    first = succ.get(inp, [])
+    if len(first) != 1:
+        return None
+    pool = first[0]
+    pn = nodes[pool]
+    t = type(pn).__name__
+    in_shape = _shape(nodes[inp].input_type["input"])
+    if len(in_shape) == 2:
+        in_shape = (1,) + in_shape
+    if len(in_shape) != 3 or in_shape[0] != 1:
+        return None
+    if t == "SumPool2d":
+        k = _pair(pn.kernel_size, "kernel_size", pool)
+        s = _pair(pn.stride, "stride", pool)
+        pad = _pair(pn.padding, "padding", pool)
+    elif t == "Conv2d":
+        w = np.asarray(pn.weight)
+        if w.ndim != 4 or w.shape[:2] != (1, 1) or not np.all(w == 1) or np.any(np.asarray(pn.bias) != 0):
+            return None
+        k = w.shape[2:]
+        s = _pair(pn.stride, "stride", pool)
+        pad = (0, 0) if isinstance(pn.padding, str) and pn.padding == "valid" else (
+            None if isinstance(pn.padding, str) else _pair(pn.padding, "padding", pool))
+        if _pair(pn.dilation, "dilation", pool) != (1, 1) or int(np.asarray(pn.groups).reshape(-1)[0]) != 1:
+            return None
+    else:
+        return None
+    b = k[0]
+    if k != (b, b) or s != (b, b) or pad != (0, 0) or in_shape[1] % b or in_shape[2] % b:
+        return None
+    nxt = succ.get(pool, [])
+    if len(nxt) != 1 or type(nodes[nxt[0]]).__name__ != "Threshold":
+        return None
+    thr = np.asarray(nodes[nxt[0]].threshold, dtype=np.float64)
+    if not (np.all(thr >= b * b - 1) and np.all(thr < b * b)):
+        return None
+    return b, nxt[0], (1, in_shape[1] // b, in_shape[2] // b), [pool, nxt[0]]
+
+
+def network_from_graph(graph, *, dt: float | None = None) -> tuple[Network, dict]:
+    """The Network of a NIR graph and an info dict (andpool block, input shape, dt and its source)."""
+    nodes = dict(graph.nodes)
+    edges = [(str(a), str(b)) for a, b in graph.edges]
+    for name, node in nodes.items():
+        t = type(node).__name__
+        if t not in SUPPORTED:
+            why = "nested graphs are not supported" if t == "NIRGraph" else \
+                f"node type not supported (supported: {', '.join(SUPPORTED)})"
+            raise UserError(f"node {name!r} ({t}): {why}")
+    for a, b in edges:
+        for x in (a, b):
+            if x not in nodes:
+                raise UserError(f"edge ({a!r}, {b!r}): node {x!r} does not exist")
+    inputs = [k for k, v in nodes.items() if type(v).__name__ == "Input"]
+    outputs = [k for k, v in nodes.items() if type(v).__name__ == "Output"]
+    if len(inputs) != 1:
+        raise UserError(f"graph: needs exactly one Input node, has {len(inputs)}")
+    if len(outputs) != 1:
+        raise UserError(f"graph: needs exactly one Output node, has {len(outputs)}")
+    inp, outp = inputs[0], outputs[0]
+    succ, pred = {}, {}
+    for a, b in edges:
+        succ.setdefault(a, []).append(b)
+        pred.setdefault(b, []).append(a)
+    if pred.get(inp):
+        raise UserError(f"node {inp!r} (Input): has incoming edges")
+    if succ.get(outp):
+        raise UserError(f"node {outp!r} (Output): has outgoing edges")
+    md = _meta(graph)
+    dt_src = "graph metadata 'dt'"
+    if "dt" in md:
+        dt = float(md["dt"])
+    elif dt is None:
+        raise UserError("graph: no 'dt' in its metadata; give the step with --dt SECONDS")
+    else:
+        dt_src = "--dt"
+    if not (dt > 0 and math.isfinite(dt)):
+        raise UserError(f"graph: dt must be a positive number of seconds, got {dt}")
+    try:
+        in_shape = _shape(nodes[inp].input_type["input"])
+    except Exception:  # noqa: BLE001
+        raise UserError(f"node {inp!r} (Input): no shape") from None
+    if not in_shape or any(s < 1 for s in in_shape):
+        raise UserError(f"node {inp!r} (Input): bad shape {in_shape}")
+    ap = _andpool(graph, inp, succ)
+    skip = set()
+    src_name, src_shape = inp, in_shape
+    if ap is not None:
+        src_name, src_shape = ap[1], ap[2]
+        skip = set(ap[3])
+    for name, node in nodes.items():
+        if type(node).__name__ == "Threshold" and name not in skip:
+            raise UserError(f"node {name!r} (Threshold): supported only as neuromap's Andpool "
+                            "(Input -> SumPool2d(b, stride b) -> Threshold in [b^2-1, b^2))")
+    # shapes, from the (effective) input through the graph
+    shapes = {src_name: src_shape}
+    lin = {}
+    order = []
+    visiting = set()
+
+    def out_shape(name):
+        if name in shapes:
+            return shapes[name]
+        if name in visiting:  # a cycle: only through neuron nodes (their shape is their parameters')
+            raise _Cycle(name)
+        visiting.add(name)
+        node = nodes[name]
+        t = type(node).__name__
+        ps = pred.get(name, [])
+        if not ps:
+            raise UserError(f"node {name!r} ({t}): not reachable from the input")
+        if t in NEURONS:
+            shp = _shape(np.asarray(getattr(node, "v_leak", None) if t != "IF" else node.r).shape) or (1,)
+            shapes[name] = shp
+            visiting.discard(name)
+            order.append(name)  # its inputs are resolved by the loop below (a cycle may pass through it)
+            return shp
+        shp_in = None
+        for p in ps:
+            s = out_shape(p)
+            if shp_in is not None and int(np.prod(s)) != int(np.prod(shp_in)):
+                raise UserError(f"node {name!r} ({t}): its inputs have different sizes")
+            shp_in = s
+        if t == "Output":
+            shapes[name] = shp_in
+        else:
+            lin[name] = _linear_node(node, name, shp_in)
+            shapes[name] = lin[name][2]
+        visiting.discard(name)
+        return shapes[name]
+
+    def _safe_shape(p):
+        try:
+            out_shape(p)
+        except _Cycle as c:
+            if type(nodes[c.name]).__name__ not in NEURONS:
+                raise UserError(f"node {c.name!r}: a cycle through linear nodes only") from None
+
+    for name in nodes:
+        if name in skip or name == inp:
+            continue
+        if name not in pred and name != src_name:
+            raise UserError(f"node {name!r} ({type(nodes[name]).__name__}): not connected to the input")
+        _safe_shape(name)
+    # populations in feed-forward order (a neuron node is appended after the neuron nodes it is fed by)
+    pops = {}
+    for name in order:
+        node = nodes[name]
+        pops[name] = _population(node, name, shapes[name], dt)
+
+    def maps(name):
+        """{source: matrix into name's output}, bias of name's output (linear nodes)."""
+        if name == src_name or name in pops:
+            return {name: None}, None
+        m, b, _ = lin[name]
+        out, bias = {}, b.copy() if b is not None else None
+        for p in pred[name]:
+            sub, sb = maps(p)
+            for s, a in sub.items():
+                x = m if a is None else m @ a
+                out[s] = x if s not in out else out[s] + x
+            if sb is not None:
+                add = np.asarray(m @ sb).reshape(-1)
+                bias = add if bias is None else bias + add
+        return out, bias
+
+    projections = []
+    for name, p in pops.items():
+        bias = np.zeros(p.n)
+        for pr in pred[name]:
+            sub, b = maps(pr)
+            for s, a in sub.items():
+                n_src = int(np.prod(shapes[s]))
+                if a is None:
+                    import scipy.sparse as sp
+
+                    a = sp.identity(n_src, format="csr")
+                if a.shape != (p.n, n_src):
+                    raise UserError(f"node {name!r} ({type(nodes[name]).__name__}): gets {a.shape[0]} inputs "
+                                    f"from {s!r} for {p.n} neurons")
+                if a.shape[0] * a.shape[1] > MAX_DENSE:
+                    raise UserError(f"node {name!r}: projection from {s!r} has {a.shape[0]}x{a.shape[1]} weights, "
+                                    f"more than neuromap's dense limit {MAX_DENSE}")
+                w = a.toarray() if hasattr(a, "toarray") else np.asarray(a, dtype=np.float64)
+                projections.append(Projection("input" if s == src_name else s, name, w))
+            if b is not None:
+                bias += b
+        p.bias = bias
+    # the output
+    op = pred.get(outp, [])
+    if len(op) != 1 or op[0] not in pops:
+        raise UserError(f"node {outp!r} (Output): must be fed by exactly one neuron node "
+                        f"(is fed by {', '.join(op) or 'nothing'})")
+    if not pops:
+        raise UserError("graph: has no neuron nodes")
+    # feed-forward order: shortest number of synapse hops from the input (ties: graph order)
+    hops = {"input": 0}
+    frontier = ["input"]
+    while frontier:
+        nxt = []
+        for s in frontier:
+            for pr in projections:
+                if pr.src == s and pr.dst not in hops:
+                    hops[pr.dst] = hops[s] + 1
+                    nxt.append(pr.dst)
+        frontier = nxt
+    names = list(pops)
+    unreached = [k for k in names if k not in hops]
+    if unreached:
+        raise UserError(f"node {unreached[0]!r} ({pops[unreached[0]].kind}): not reachable from the input")
+    ordered = sorted(names, key=lambda k: (hops[k], names.index(k)))
+    net = Network(dt=dt, n_inputs=int(np.prod(src_shape)), populations=[pops[k] for k in ordered],
+                  projections=projections, output=op[0], input_shape=tuple(src_shape))
+    net.validate()
+    info = {"dt": dt, "dt_source": dt_src, "input_shape": list(in_shape),
+            "andpool_block": ap[0] if ap else None, "network_input_shape": list(src_shape),
+            "populations": [{"name": p.name, "kind": p.kind, "n": p.n, "refractory_steps": p.refractory_steps}
+                            for p in net.populations],
+            "projections": [{"src": pr.src, "dst": pr.dst, "shape": list(pr.weight.shape),
+                             "nonzero": int(np.count_nonzero(pr.weight)), "recurrent": pr.recurrent}
+                            for pr in net.projections],
+            "output": net.output, "metadata": {k: v for k, v in md.items() if isinstance(v, (str, int, float))}}
+    return net, info
+
+
+class _Cycle(Exception):
+    def __init__(self, name):
+        self.name = name

@@ -1,0 +1,287 @@
+"""NIR export and import: the round trip of the trained model, a foreign two-layer network on every
+backend from the command line, NIR's conventions, and the error contract of both commands."""
+import inspect
+import json
+
+import numpy as np
+import pytest
+
+from neuromap.cli import main
+
+
+# ---------------------------------------------------------------------------------------------
+# NIR's own conventions, checked against nir's docstrings (what neuromap's docs rely on)
+
+def test_nir_documents_the_equations_neuromap_implements():
+    import nir
+
+    lif = inspect.getdoc(nir.LIF)
+    assert r"\tau \dot{v} = (v_{leak} - v) + R I" in lif
+    assert r"1 & v > v_{thr}" in lif                # strict threshold (neuromap: v > v_threshold)
+    assert r"v_{reset} & z=1" in lif                 # reset to v_reset (default 0), not to v_leak
+    cuba = inspect.getdoc(nir.CubaLIF)
+    assert r"\tau_{syn} \dot {I} = - I + w_{in} S" in cuba
+    assert r"\tau_{mem} \dot {v} = (v_{leak} - v) + R I" in cuba
+    assert r"\dot{v} = R I" in inspect.getdoc(nir.IF)
+    # NIR leaves open: no dt in the nodes, no refractory parameter, no discretisation
+    fields = set(nir.CubaLIF.__dataclass_fields__)
+    assert not {"dt", "refractory", "t_ref"} & fields
+    assert nir.CubaLIF(tau_syn=np.ones(1), tau_mem=np.ones(1), r=np.ones(1), v_leak=np.zeros(1),
+                       v_threshold=np.ones(1)).v_reset[0] == 0.0
+
+
+def _two_layer(rng, refractory_s=0.0):
+    """A foreign network on the 60x60 input: 60x60 -> Conv2d 2x(5x5, stride 5) -> LIF (2x12x12)
+    -> Flatten -> Linear -> CubaLIF(6) with a recurrent inhibitory Linear on the hidden layer."""
+    import nir
+
+    conv_w = rng.uniform(0.0, 0.6, (2, 1, 5, 5))
+    hid = (2, 12, 12)
+    nh = int(np.prod(hid))
+    w2 = np.zeros((6, nh))
+    for j in range(6):
+        w2[j, rng.choice(nh, 40, replace=False)] = rng.uniform(0.2, 1.0, 40)
+    rec = -0.3 * (rng.random((nh, nh)) < 0.02)
+    nodes = {
+        "in": nir.Input(input_type={"input": np.array([1, 60, 60])}),
+        "conv": nir.Conv2d(input_shape=(60, 60), weight=conv_w, stride=5, padding=0, dilation=1, groups=1,
+                           bias=np.zeros(2)),
+        "hidden": nir.LIF(tau=np.full(hid, 0.2), r=np.full(hid, 0.1), v_leak=np.zeros(hid),
+                          v_threshold=np.full(hid, 0.5), v_reset=np.zeros(hid),
+                          metadata={"neuromap_refractory_s": refractory_s}),
+        "flat": nir.Flatten(input_type={"input": np.array(hid)}, start_dim=0),
+        "rec": nir.Linear(weight=rec),
+        "fc": nir.Linear(weight=w2),
+        "out": nir.CubaLIF(tau_syn=np.full(6, 0.1), tau_mem=np.full(6, 0.5), r=np.full(6, 1.0),
+                           v_leak=np.zeros(6), v_threshold=np.full(6, 0.15), v_reset=np.zeros(6), w_in=np.full(6, 0.1)),
+        "output": nir.Output(output_type={"output": np.array([6])}),
+    }
+    edges = [("in", "conv"), ("conv", "hidden"), ("hidden", "flat"), ("flat", "fc"), ("fc", "out"),
+             ("out", "output"), ("flat", "rec"), ("rec", "hidden")]
+    return nir.NIRGraph(nodes=nodes, edges=edges, metadata={"dt": 0.04}, type_check=False)
+
+
+def test_import_composes_conv_and_matches_a_hand_computation():
+    from neuromap.nir.import_ import network_from_graph
+    from neuromap.snn import graph
+
+    rng = np.random.default_rng(3)
+    g = _two_layer(rng)
+    net, info = network_from_graph(g)
+    assert [p.name for p in net.populations] == ["hidden", "out"]
+    assert info["andpool_block"] is None and net.n_inputs == 3600
+    conv = next(pr for pr in net.projections if pr.src == "input")
+    rec = next(pr for pr in net.projections if pr.recurrent)
+    assert rec.src == rec.dst == "hidden"
+    # the composed Conv2d equals a direct cross-correlation on a random image
+    img = rng.random((60, 60)) < 0.3
+    w = g.nodes["conv"].weight
+    direct = np.array([[[(w[c, 0] * img[5 * i:5 * i + 5, 5 * j:5 * j + 5]).sum() for j in range(12)]
+                        for i in range(12)] for c in range(2)])
+    assert np.allclose(conv.weight @ img.reshape(-1), direct.reshape(-1))
+    # one step of the reference by hand: LIF v = r/tau * x (leak from v_leak = 0), no spikes yet if below
+    run = graph.run(img[None].repeat(1, axis=0), net)
+    x = conv.weight @ img.reshape(-1)
+    v_expect = (0.1 / 0.2) * x
+    sp = v_expect > 0.5
+    assert np.array_equal(run.spikes["hidden"][0], sp)
+    assert np.allclose(run.v["hidden"][0], np.where(sp, 0.0, v_expect))
+
+
+def test_reference_conventions_reset_refractory_and_impulse():
+    """One CubaLIF neuron: an input spike of weight w raises I by w_in/tau_syn * w in its own step;
+    v > threshold (strict) fires and resets to v_reset; refractory steps hold v at v_reset."""
+    from neuromap.snn.graph import Network, Population, Projection, run
+
+    one = np.ones(1)
+    p = Population("n", "CubaLIF", 1, r=one * 2.0, tau_syn=one * 0.2, tau_mem=one * 0.4, v_leak=one * -1.0,
+                   v_threshold=one * -0.5, v_reset=one * -2.0, w_in=one * 0.5, refractory_steps=2)
+    net = Network(0.1, 1, [p], [Projection("input", "n", np.array([[3.0]]))], "n").validate()
+    frames = np.zeros((6, 1), bool)
+    frames[0] = True
+    r = run(frames, net)
+    I0 = 0.5 / 0.2 * 3.0
+    v0 = -1.0 + 0.1 / 0.4 * ((-1.0 - -1.0) + 2.0 * I0)
+    assert r.i["n"][0, 0] == pytest.approx(I0)
+    assert v0 > -0.5 and r.spikes["n"][0, 0] and r.v["n"][0, 0] == -2.0
+    assert r.v["n"][1, 0] == -2.0 and r.v["n"][2, 0] == -2.0 and not r.spikes["n"][1:3].any()
+    assert r.i["n"][1, 0] == pytest.approx(I0 * (1 - 0.1 / 0.2))   # I keeps integrating while refractory
+    assert r.v["n"][3, 0] != -2.0
+
+
+def test_fixed_mapping_keeps_weights_on_their_grid():
+    from neuromap.loihi.graph_mapping import map_network
+    from neuromap.snn.graph import Network, Population, Projection
+
+    one = np.ones(3)
+    p = Population("n", "CubaLIF", 3, r=one, tau_syn=one * 0.3, tau_mem=one * 4.0, v_leak=one * 0,
+                   v_threshold=one, v_reset=one * 0, w_in=one * 0.3)
+    form_gain = (0.04 / 4.0) / 1.0
+    m = np.array([[255, 17, 0], [3, 0, 200], [1, 2, 3]])
+    vth = 1000
+    w = m / (vth * form_gain)   # normalised weights m / vth
+    net = Network(0.04, 3, [p], [Projection("input", "n", w)], "n").validate()
+    pm = map_network(net)["n"]
+    assert pm.vth == vth and pm.exact_weights
+    assert np.array_equal(pm.weights["input->n"][0], m)
+
+
+# ---------------------------------------------------------------------------------------------
+# end to end, from the command line
+
+@pytest.fixture(scope="module")
+def exported(trained_model, demo_recordings, tmp_path_factory):
+    d = tmp_path_factory.mktemp("nir")
+    net = d / "net.nir"
+    assert main(["export", str(trained_model), "--format", "nir", "--out", str(net),
+                 "--check", str(demo_recordings["tripod"])]) == 0
+    assert main(["import", str(net), "--out", str(d / "imported")]) == 0
+    return d
+
+
+def test_export_writes_the_andpool_cubalif_and_the_measured_agreement(exported, trained_model):
+    import nir
+
+    from neuromap.loihi.mapping import map_model
+    from neuromap.rundir import load_trained
+
+    g = nir.read(str(exported / "net.nir"))
+    types = {k: type(v).__name__ for k, v in g.nodes.items()}
+    assert types == {"input": "Input", "andpool": "SumPool2d", "andpool_fire": "Threshold", "flatten": "Flatten",
+                     "synapses": "Affine", "neurons": "CubaLIF", "output": "Output"}
+    cfg, w = load_trained(trained_model)
+    m = map_model(cfg, w)
+    assert np.allclose(g.nodes["synapses"].weight, m.quantize(w) * m.q)
+    assert float(g.metadata["dt"]) == cfg.dt
+    assert g.nodes["andpool_fire"].threshold.max() == 99.5
+    assert float(g.nodes["neurons"].metadata["neuromap_refractory_s"]) == pytest.approx(2.0)
+    ap = json.loads(g.metadata["neuromap_approximation"])
+    sa = ap["spike_agreement"]
+    assert sa["conductance_spikes"] > 0 and sa["within_1_step"] >= sa["same_step"]
+    # measured on the test tripod: most spikes at the same step, all within one step
+    assert sa["within_1_step"] == sa["conductance_spikes"] == sa["nir_spikes"]
+
+
+def test_round_trip_identical_spikes_on_every_backend(exported, trained_model, demo_recordings):
+    """Imported graph on numpy, Brian2, Lava float and Lava fixed: identical spikes, identical to
+    the original model on lava-fixed (the export is its Loihi mapping, integers included)."""
+    d = exported
+    tri = str(demo_recordings["tripod"])
+    assert main(["validate", tri, "--model", str(d / "imported"), "--out", str(d / "val")]) == 0
+    cv = json.loads((d / "val" / "crossval.json").read_text())
+    assert set(cv["backends"]) == {"numpy", "brian2", "lava", "lava-fixed"}
+    assert all(p["identical_spikes"] for p in cv["pairs"]), [(p["a"], p["b"]) for p in cv["pairs"]]
+    imp = json.loads((d / "imported" / "import.json").read_text())
+    assert imp["andpool_block"] == 10 and imp["loihi_mapping"]["neurons"]["exact_weights"]
+    assert main(["imitate", tri, "--model", str(trained_model), "--out", str(d / "orig"), "--backend", "lava-fixed"]) == 0
+    assert main(["imitate", tri, "--model", str(d / "imported"), "--out", str(d / "rt"), "--backend", "numpy"]) == 0
+    orig = (d / "orig" / "spikes.csv").read_text()
+    assert orig == (d / "rt" / "spikes.csv").read_text() and orig.count("\n") > 1
+    ts = json.loads((d / "orig" / "summary.json").read_text())["mapping"]["parameters"]
+    assert imp["loihi_mapping"]["neurons"]["vth"] == ts["vth"]
+
+
+def test_foreign_network_runs_on_every_backend_cross_validated_and_costed(demo_recordings, tmp_path):
+    """A two-layer NIR network (Conv2d -> LIF with recurrence -> Linear -> CubaLIF) written here
+    runs from the command line on all four backends; float backends agree exactly (every layer);
+    Lava fixed must match >= 90 % of each layer's spikes within one step with <= 10 % extra ones:
+    its weights are 8-bit (weights under half a mantissa step become 0) and Loihi truncates each
+    decay, so spikes near threshold move or appear, and the recurrence carries that on (measured:
+    see docs/nir.md)."""
+    import nir
+
+    from neuromap.nir.import_ import network_from_graph, read_graph
+    from neuromap.snn import graph
+
+    g = _two_layer(np.random.default_rng(7), refractory_s=0.08)
+    path = tmp_path / "foreign.nir"
+    nir.write(str(path), g)
+    tri = str(demo_recordings["tripod"])
+    assert main(["import", str(path), "--out", str(tmp_path / "m"), "--and-block", "10"]) == 0
+    assert main(["validate", tri, "--model", str(tmp_path / "m"), "--out", str(tmp_path / "val")]) == 0
+    cv = json.loads((tmp_path / "val" / "crossval.json").read_text())
+    assert set(cv["backends"]) == {"numpy", "brian2", "lava", "lava-fixed"}
+    layers = cv["network"]["populations"]
+    hid = layers["hidden"]
+    assert hid["spikes"]["numpy"] > 0 and cv["backends"]["numpy"]["spikes"] > 0
+    for b in ("brian2", "lava"):
+        assert hid["identical_to_numpy"][b] and layers["out"]["identical_to_numpy"][b]
+    for name, lay in layers.items():   # Lava fixed: 8-bit weights (small ones round to 0), truncating decays
+        fx = lay["within_1_step_of_numpy"]["lava-fixed"]
+        assert fx["recall"] >= 0.9 and fx["extra"] <= 0.1, (name, fx)
+    # costed: the energy accounting uses the network's own per-frame work
+    assert main(["imitate", tri, "--model", str(tmp_path / "m"), "--out", str(tmp_path / "run")]) == 0
+    assert main(["energy", str(tmp_path / "run"), "--profile", "loihi1", "--out", str(tmp_path / "en")]) == 0
+    e = json.loads((tmp_path / "en" / "energy.json").read_text())
+    assert e and (tmp_path / "en" / "energy.md").is_file()
+    from neuromap.energy.counters import collect
+
+    c = collect(tmp_path / "run")
+    net, _ = network_from_graph(read_graph(path))
+    from neuromap.preprocess import input_frames
+    from neuromap.config import load_model
+
+    cfg = load_model(tmp_path / "m")
+    frames, _ = input_frames(tri, cfg)
+    gr = graph.run(frames, net)
+    act = graph.activity(gr, net, frames)
+    assert c.total("synaptic_ops") == int(act["synaptic_ops"].sum()) > 0
+    assert c.total("output_spikes") == sum(gr.counts().values())
+
+
+# ---------------------------------------------------------------------------------------------
+# the error contract
+
+@pytest.mark.parametrize("cmd", ["export", "import"])
+def test_help(cmd, capsys):
+    with pytest.raises(SystemExit) as e:
+        main([cmd, "--help"])
+    assert e.value.code == 0
+    assert "--out" in capsys.readouterr().out
+
+
+def _bad_graphs():
+    import nir
+
+    one = np.ones(4)
+    lif = dict(tau=one, r=one, v_leak=0 * one, v_threshold=one, v_reset=0 * one)
+    inp = nir.Input(input_type={"input": np.array([4])})
+    out = nir.Output(output_type={"output": np.array([4])})
+    yield "delay", nir.NIRGraph(nodes={"i": inp, "d": nir.Delay(delay=one), "n": nir.LIF(**lif), "o": out},
+                                edges=[("i", "d"), ("d", "n"), ("n", "o")], metadata={"dt": 0.04}, type_check=False), \
+        "node 'd' (Delay)"
+    yield "shape", nir.NIRGraph(nodes={"i": inp, "a": nir.Linear(weight=np.ones((4, 5))), "n": nir.LIF(**lif), "o": out},
+                                edges=[("i", "a"), ("a", "n"), ("n", "o")], metadata={"dt": 0.04}, type_check=False), \
+        "node 'a'"
+    yield "tau", nir.NIRGraph(nodes={"i": inp, "a": nir.Linear(weight=np.eye(4)),
+                                     "n": nir.LIF(**{**lif, "tau": np.array([1.0, 2, 3, 4])}), "o": out},
+                              edges=[("i", "a"), ("a", "n"), ("n", "o")], metadata={"dt": 0.04}, type_check=False), \
+        "node 'n' (LIF): tau_mem differs"
+    yield "nodt", nir.NIRGraph(nodes={"i": inp, "a": nir.Linear(weight=np.eye(4)), "n": nir.LIF(**lif), "o": out},
+                               edges=[("i", "a"), ("a", "n"), ("n", "o")], metadata={}, type_check=False), "dt"
+
+
+@pytest.mark.parametrize("case", list(_bad_graphs()), ids=lambda c: c[0])
+def test_import_refuses_with_one_error_line_and_writes_nothing(case, tmp_path, capsys):
+    import nir
+
+    _, g, expect = case
+    p = tmp_path / "bad.nir"
+    nir.write(str(p), g)
+    out = tmp_path / "out"
+    assert main(["import", str(p), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: ") and expect in err[0], err
+    assert not out.exists() and sorted(x.name for x in tmp_path.iterdir()) == ["bad.nir"]
+
+
+def test_import_and_export_bad_files(tmp_path, capsys):
+    junk = tmp_path / "junk.nir"
+    junk.write_bytes(b"not hdf5")
+    assert main(["import", str(junk), "--out", str(tmp_path / "m")]) == 2
+    assert main(["import", str(tmp_path / "missing.nir"), "--out", str(tmp_path / "m")]) == 2
+    assert main(["export", str(tmp_path), "--format", "nir", "--out", str(tmp_path / "x.nir")]) == 2
+    assert main(["export", str(tmp_path), "--format", "onnx", "--out", str(tmp_path / "x.nir")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 4 and all(e.startswith("error: ") for e in err)
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["junk.nir"]
