@@ -24,9 +24,7 @@ A **run directory** (``neuromap imitate REC --model MODEL_DIR --out RUN_DIR``) h
   bit-packed along x (``np.unpackbits(bits, axis=-1, count=width)``); for display only
   (``neuromap animate``), measured 290 kB for 12 s of video at 0.5 Hz/pixel noise
 
-A run of a network imported from NIR (``neuromap import``) also holds ``network_activity.npz``
-(per frame: ``synaptic_ops``, ``neuron_updates_active``, ``spikes`` of all populations,
-``neurons``; :func:`neuromap.snn.graph.activity`).
+A run of a network imported from NIR also holds ``network_activity.npz`` (:func:`neuromap.snn.graph.activity`).
 
 A training directory is a run directory of phase ``train`` whose ``activity.npz`` covers one pass
 (``frames_per_loop``) while ``n_frames`` and ``spikes.csv`` span all ``loops`` passes.
@@ -339,10 +337,9 @@ def read_run_dir(run_dir: str | Path) -> RunDir:
             if arr.shape != (n_frames,) or arr.dtype.kind not in "iu" or (arr.size and arr.min() < 0):
                 _bad(nap, f"'{key}' must be ({n_frames},) non-negative integers")
             net_act[key] = arr.astype(np.int64)
-        if np.any(net_act["neuron_updates_active"] > net_act["neurons"]):
-            _bad(nap, "more active neurons than neurons in some frame")
-        if np.any(net_act["spikes"] < spikes.sum(axis=1)):
-            _bad(nap, "fewer spikes than spikes.csv's output spikes in some frame")
+        na = net_act
+        if np.any(na["neuron_updates_active"] > na["neurons"]) or np.any(na["spikes"] < spikes.sum(axis=1)):
+            _bad(nap, "more active neurons than neurons, or fewer spikes than spikes.csv, in some frame")
     wu = _int(s, "weight_updates", sp, default=0) if phase == "train" else 0
     su = _int(s, "synapse_updates", sp, default=wu * n_inputs) if phase == "train" else 0
     return RunDir(path=run_dir, summary=s, phase=phase, dt=float(dt), n_frames=n_frames, frames_per_loop=per_loop,

@@ -21,12 +21,12 @@ import math
 import numpy as np
 
 from neuromap.errors import UserError
+from neuromap.nir.linear import MAX_DENSE, linear_node, pair, shape_of
 from neuromap.snn.graph import Network, Population, Projection
 
 LINEAR = ("Affine", "Linear", "Conv2d", "SumPool2d", "Flatten")
 NEURONS = ("CubaLIF", "CubaLI", "LIF", "LI", "IF")
 SUPPORTED = ("Input", "Output", "Threshold") + LINEAR + NEURONS
-MAX_DENSE = 25_000_000  # weights per composed projection (dense float64: 200 MB)
 REFRACTORY_KEY = "neuromap_refractory_s"
 
 
@@ -54,119 +54,6 @@ def _meta(node) -> dict:
             v = v.item()
         out[k] = v
     return out
-
-
-def _pair(x, name, node) -> tuple:
-    a = np.asarray(x).reshape(-1)
-    if a.size == 1:
-        a = np.repeat(a, 2)
-    if a.size != 2:
-        raise UserError(f"node {node!r}: {name} must be one or two integers, got {x!r}")
-    return int(a[0]), int(a[1])
-
-
-def _shape(x) -> tuple:
-    return tuple(int(v) for v in np.asarray(x).reshape(-1))
-
-
-def _conv_matrix(in_shape, weight, stride, padding, dilation, groups, name):
-    """Dense matrix (C_out*H_out*W_out, C*H*W) of a 2-d convolution (cross-correlation, as torch)."""
-    import scipy.sparse as sp
-
-    if len(in_shape) == 2:
-        in_shape = (1,) + tuple(in_shape)
-    if len(in_shape) != 3:
-        raise UserError(f"node {name!r}: Conv2d/SumPool2d needs a (C, H, W) input, got {in_shape}")
-    C, H, W = in_shape
-    w = np.asarray(weight, dtype=np.float64)
-    if w.ndim != 4:
-        raise UserError(f"node {name!r}: weight must be (C_out, C_in/groups, kH, kW), got {w.shape}")
-    Co, Cg, kh, kw = w.shape
-    if groups < 1 or C % groups or Co % groups or Cg != C // groups:
-        raise UserError(f"node {name!r}: groups {groups} do not fit {C} input and {Co} output channels")
-    sh, sw = stride
-    dh, dw = dilation
-    if isinstance(padding, str):
-        if padding == "valid":
-            ph = pw = 0
-        else:  # "same" (stride 1)
-            ph, pw = (dh * (kh - 1)) // 2, (dw * (kw - 1)) // 2
-    else:
-        ph, pw = padding
-    Ho = (H + 2 * ph - dh * (kh - 1) - 1) // sh + 1
-    Wo = (W + 2 * pw - dw * (kw - 1) - 1) // sw + 1
-    if Ho < 1 or Wo < 1:
-        raise UserError(f"node {name!r}: output would be empty for input {in_shape}")
-    if Co * Ho * Wo * C * H * W > MAX_DENSE * 64:
-        raise UserError(f"node {name!r}: convolution of {in_shape} too large for neuromap's dense projections")
-    rows, cols, vals = [], [], []
-    oy, ox = np.meshgrid(np.arange(Ho), np.arange(Wo), indexing="ij")
-    oy, ox = oy.reshape(-1), ox.reshape(-1)
-    for co in range(Co):
-        g = co // (Co // groups)
-        for ci in range(Cg):
-            c = g * Cg + ci
-            for a in range(kh):
-                for b in range(kw):
-                    if w[co, ci, a, b] == 0:
-                        continue
-                    iy = oy * sh - ph + a * dh
-                    ix = ox * sw - pw + b * dw
-                    ok = (iy >= 0) & (iy < H) & (ix >= 0) & (ix < W)
-                    rows.append(co * Ho * Wo + (oy * Wo + ox)[ok])
-                    cols.append(c * H * W + (iy * W + ix)[ok])
-                    vals.append(np.full(int(ok.sum()), w[co, ci, a, b]))
-    n_out, n_in = Co * Ho * Wo, C * H * W
-    if rows:
-        m = sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n_out, n_in))
-        m = m.tocsr()
-    else:
-        m = sp.csr_matrix((n_out, n_in))
-    return m, (Co, Ho, Wo)
-
-
-def _linear_node(node, name, in_shape):
-    """(matrix (n_out, n_in) sparse or dense, bias (n_out,) or None, out_shape) of a linear node."""
-    import scipy.sparse as sp
-
-    t = type(node).__name__
-    n_in = int(np.prod(in_shape))
-    if t in ("Affine", "Linear"):
-        w = np.asarray(node.weight, dtype=np.float64)
-        if w.ndim != 2:
-            raise UserError(f"node {name!r}: {t} weight must be 2-d (out, in), got {w.shape}")
-        if w.shape[1] != n_in:
-            raise UserError(f"node {name!r}: {t} expects {w.shape[1]} inputs, gets {n_in} (shape {in_shape})")
-        b = None
-        if t == "Affine":
-            b = np.broadcast_to(np.asarray(node.bias, dtype=np.float64), (w.shape[0],)).copy()
-        return w, b, (w.shape[0],)
-    if t == "Flatten":
-        return sp.identity(n_in, format="csr"), None, (n_in,)
-    if t == "SumPool2d":
-        kh, kw = _pair(node.kernel_size, "kernel_size", name)
-        C = in_shape[0] if len(in_shape) == 3 else 1
-        w = np.zeros((C, 1, kh, kw))
-        w[:, 0] = 1.0
-        m, out = _conv_matrix(in_shape, w, _pair(node.stride, "stride", name), _pair(node.padding, "padding", name),
-                              (1, 1), C, name)
-        return m, None, out
-    if t == "Conv2d":
-        pad = node.padding
-        if isinstance(pad, (bytes, np.bytes_)):
-            pad = pad.decode()
-        if not isinstance(pad, str):
-            pad = _pair(pad, "padding", name)
-        m, out = _conv_matrix(in_shape, node.weight, _pair(node.stride, "stride", name), pad,
-                              _pair(node.dilation, "dilation", name), int(np.asarray(node.groups).reshape(-1)[0]), name)
-        b = np.asarray(node.bias, dtype=np.float64).reshape(-1)
-        bias = None
-        if b.size and np.any(b != 0):
-            if b.size != out[0]:
-                raise UserError(f"node {name!r}: bias has {b.size} values for {out[0]} channels")
-            bias = np.repeat(b, out[1] * out[2])
-        return m, bias, out
-    raise AssertionError(t)
 
 
 def _param(node, key, n, shape, name):
@@ -213,24 +100,24 @@ def _andpool(graph, inp: str, succ: dict) -> tuple | None:
     pool = first[0]
     pn = nodes[pool]
     t = type(pn).__name__
-    in_shape = _shape(nodes[inp].input_type["input"])
+    in_shape = shape_of(nodes[inp].input_type["input"])
     if len(in_shape) == 2:
         in_shape = (1,) + in_shape
     if len(in_shape) != 3 or in_shape[0] != 1:
         return None
     if t == "SumPool2d":
-        k = _pair(pn.kernel_size, "kernel_size", pool)
-        s = _pair(pn.stride, "stride", pool)
-        pad = _pair(pn.padding, "padding", pool)
+        k = pair(pn.kernel_size, "kernel_size", pool)
+        s = pair(pn.stride, "stride", pool)
+        pad = pair(pn.padding, "padding", pool)
     elif t == "Conv2d":
         w = np.asarray(pn.weight)
         if w.ndim != 4 or w.shape[:2] != (1, 1) or not np.all(w == 1) or np.any(np.asarray(pn.bias) != 0):
             return None
         k = w.shape[2:]
-        s = _pair(pn.stride, "stride", pool)
+        s = pair(pn.stride, "stride", pool)
         pad = (0, 0) if isinstance(pn.padding, str) and pn.padding == "valid" else (
-            None if isinstance(pn.padding, str) else _pair(pn.padding, "padding", pool))
-        if _pair(pn.dilation, "dilation", pool) != (1, 1) or int(np.asarray(pn.groups).reshape(-1)[0]) != 1:
+            None if isinstance(pn.padding, str) else pair(pn.padding, "padding", pool))
+        if pair(pn.dilation, "dilation", pool) != (1, 1) or int(np.asarray(pn.groups).reshape(-1)[0]) != 1:
             return None
     else:
         return None
@@ -286,7 +173,7 @@ def network_from_graph(graph, *, dt: float | None = None) -> tuple[Network, dict
     if not (dt > 0 and math.isfinite(dt)):
         raise UserError(f"graph: dt must be a positive number of seconds, got {dt}")
     try:
-        in_shape = _shape(nodes[inp].input_type["input"])
+        in_shape = shape_of(nodes[inp].input_type["input"])
     except Exception:  # noqa: BLE001
         raise UserError(f"node {inp!r} (Input): no shape") from None
     if not in_shape or any(s < 1 for s in in_shape):
@@ -307,7 +194,7 @@ def network_from_graph(graph, *, dt: float | None = None) -> tuple[Network, dict
     order = []
     visiting = set()
 
-    def out_shape(name):
+    def outshape_of(name):
         if name in shapes:
             return shapes[name]
         if name in visiting:  # a cycle: only through neuron nodes (their shape is their parameters')
@@ -319,28 +206,28 @@ def network_from_graph(graph, *, dt: float | None = None) -> tuple[Network, dict
         if not ps:
             raise UserError(f"node {name!r} ({t}): not reachable from the input")
         if t in NEURONS:
-            shp = _shape(np.asarray(getattr(node, "v_leak", None) if t != "IF" else node.r).shape) or (1,)
+            shp = shape_of(np.asarray(getattr(node, "v_leak", None) if t != "IF" else node.r).shape) or (1,)
             shapes[name] = shp
             visiting.discard(name)
             order.append(name)  # its inputs are resolved by the loop below (a cycle may pass through it)
             return shp
         shp_in = None
         for p in ps:
-            s = out_shape(p)
+            s = outshape_of(p)
             if shp_in is not None and int(np.prod(s)) != int(np.prod(shp_in)):
                 raise UserError(f"node {name!r} ({t}): its inputs have different sizes")
             shp_in = s
         if t == "Output":
             shapes[name] = shp_in
         else:
-            lin[name] = _linear_node(node, name, shp_in)
+            lin[name] = linear_node(node, name, shp_in)
             shapes[name] = lin[name][2]
         visiting.discard(name)
         return shapes[name]
 
-    def _safe_shape(p):
+    def _safeshape_of(p):
         try:
-            out_shape(p)
+            outshape_of(p)
         except _Cycle as c:
             if type(nodes[c.name]).__name__ not in NEURONS:
                 raise UserError(f"node {c.name!r}: a cycle through linear nodes only") from None
@@ -350,7 +237,7 @@ def network_from_graph(graph, *, dt: float | None = None) -> tuple[Network, dict
             continue
         if name not in pred and name != src_name:
             raise UserError(f"node {name!r} ({type(nodes[name]).__name__}): not connected to the input")
-        _safe_shape(name)
+        _safeshape_of(name)
     # populations in feed-forward order (a neuron node is appended after the neuron nodes it is fed by)
     pops = {}
     for name in order:

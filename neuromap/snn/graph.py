@@ -210,7 +210,7 @@ class GraphRun:
         return {k: int(s.sum()) for k, s in self.spikes.items()}
 
 
-def _as_input(frames, net: Network) -> np.ndarray:
+def as_input(frames, net: Network) -> np.ndarray:
     s = np.asarray(frames)
     if s.ndim < 1:
         raise UserError("frames must be an array (T, ...)")
@@ -222,7 +222,7 @@ def _as_input(frames, net: Network) -> np.ndarray:
 
 def run(frames, net: Network) -> GraphRun:
     """The reference: step the network over ``frames`` (T, N) (see the module docstring)."""
-    s_in = _as_input(frames, net)
+    s_in = as_input(frames, net)
     T = len(s_in)
     dt = net.dt
     st = {}
@@ -320,26 +320,7 @@ def lava_form(p: Population, dt: float) -> LavaForm:
 
 
 # ---------------------------------------------------------------------------------------------
-# backends
-
-def runner(backend: str):
-    """``run(frames, net) -> GraphRun`` of ``backend`` (numpy, brian2, lava, lava-fixed)."""
-    if backend == "numpy":
-        return run
-    if backend == "brian2":
-        from neuromap.snn.graph_brian2 import run as b2
-
-        return b2
-    if backend == "lava":
-        from neuromap.snn.graph_lava import run_float
-
-        return run_float
-    if backend == "lava-fixed":
-        from neuromap.snn.graph_lava import run_fixed
-
-        return run_fixed
-    raise UserError(f"unknown backend {backend!r} (choose from numpy, brian2, lava, lava-fixed)")
-
+# what the workflows read (the runners per backend: neuromap.snn.graph_backends)
 
 def snn_run(g: GraphRun, net: Network):
     """The output population of ``g`` as a :class:`neuromap.snn.reference.SnnRun` (v, and I as g),

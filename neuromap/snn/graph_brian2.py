@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from neuromap.snn.graph import GraphRun, Network, _as_input
+from neuromap.snn.graph import GraphRun, Network, as_input
 
 EQ_CUBA = """
 dv/dt = ((v_leak - v) + r * I) / tau_mem : 1 {unless}
@@ -61,7 +61,7 @@ def run(frames, net: Network) -> GraphRun:
     """``net`` in Brian2 (numpy code generation) over ``frames`` (T, N)."""
     import brian2 as b2
 
-    s_in = _as_input(frames, net)
+    s_in = as_input(frames, net)
     net.validate()
     T = len(s_in)
     res = GraphRun({}, {}, {})

@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from neuromap.lava_net.runner import deadline_for, run_supervised
-from neuromap.snn.graph import GraphRun, Network, _as_input, lava_form
+from neuromap.snn.graph import GraphRun, Network, as_input, lava_form
 
 SPARSE_MIN = 200_000   # weight matrices larger than this and under 5 % dense go to Lava's Sparse
 
@@ -107,7 +107,7 @@ def _graph_child(ctx, frames, spec):
 
 
 def _run(frames, net: Network, fixed: bool, deadline_s=None) -> GraphRun:
-    s = _as_input(frames, net)
+    s = as_input(frames, net)
     net.validate()
     spec = _spec(net, fixed)
     T = len(s)

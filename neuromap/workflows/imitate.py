@@ -33,7 +33,7 @@ def _imitate(recording, model_dir, out_dir, *, backend: str, roi, andpool) -> di
     from neuromap.snn.lava_pipeline import andpool_summary, backend_for, check_andpool
 
     from neuromap.nir.model import check_network_andpool, is_network_model, load_network_model
-    from neuromap.snn import graph
+    from neuromap.snn import graph, graph_backends
 
     net = None
     if is_network_model(model_dir):  # a network imported from NIR (neuromap import)
@@ -56,7 +56,7 @@ def _imitate(recording, model_dir, out_dir, *, backend: str, roi, andpool) -> di
 
         raise UserError(f"region of interest {pre.roi} gives {pre.flat.shape[1]} inputs; the model has {n_in}")
     if net is not None:
-        g = graph.runner(backend)(pre.flat, net)
+        g = graph_backends.runner(backend)(pre.flat, net)
         run = graph.snn_run(g, net)
         be, form, mapping = None, "host", getattr(g, "mapping", None)
     else:

@@ -55,7 +55,7 @@ def _validate(recording, model_dir, out_dir, *, backends, roi, brian2_target, lo
     if len(set(backends)) < 2:
         raise UserError("--backends: name at least two different backends to compare")
     from neuromap.nir.model import check_network_andpool, is_network_model, load_network_model
-    from neuromap.snn import graph
+    from neuromap.snn import graph, graph_backends
 
     net = None
     if is_network_model(model_dir):  # a network imported from NIR: the same runs and comparisons
@@ -97,7 +97,7 @@ def _validate(recording, model_dir, out_dir, *, backends, roi, brian2_target, lo
                     rec_obj = read_recording(recording)
                 be, form = backend_for(name, rec_obj, pre, cfg, andpool)
             if net is not None:
-                layers[name] = graph.runner(name)(frames, net)
+                layers[name] = graph_backends.runner(name)(frames, net)
                 r = graph.snn_run(layers[name], net)
                 be = None
             else:
