@@ -24,6 +24,8 @@ class ModelConfig:
     dt: float = 0.04
     roi: object = "auto"            # "auto" or (x, y, w, h)
     roi_size: int = 600
+    auto_pool: bool = True          # roi = auto: ROI side and Andpool block from the robot's extent
+    input_side: int = 60            # I10 side kept by auto_pool
     # pooling
     and_block: int = 10
     body_and_block: int = 2
@@ -53,6 +55,7 @@ class ModelConfig:
     hip_amplitude: float = 0.436
     lift_amplitude: float = 0.524
     # leg estimator
+    leg_estimator: str = "clusters"   # "clusters" (robust, neuromap.task.leg_clusters) or "paper" (Algorithm 2)
     label_vote: bool = True
     priors: str = "fit"
     prior_means: tuple = (2.36, 1.57, 0.79, -0.79, -1.57, -2.36)
@@ -119,7 +122,7 @@ def _validated(cfg: ModelConfig, source: str) -> ModelConfig:
     for k in ("omega", "alpha", "sigma", "beta"):
         if getattr(cfg, k) < 0:
             bad(f"{k} must be >= 0, got {getattr(cfg, k)}")
-    for k in ("and_block", "body_and_block", "body_or_block", "body_history", "n_neurons", "roi_size",
+    for k in ("and_block", "body_and_block", "body_or_block", "body_history", "n_neurons", "roi_size", "input_side",
               "max_loops", "converged_loops"):
         if getattr(cfg, k) < 1:
             bad(f"{k} must be >= 1, got {getattr(cfg, k)}")
@@ -136,8 +139,11 @@ def _validated(cfg: ModelConfig, source: str) -> ModelConfig:
             f"({cfg.and_block}) so I_body lands on the I10 grid")
     if cfg.input_order not in ("before_update",):
         bad(f"input_order must be 'before_update', got {cfg.input_order!r}")
-    if not isinstance(cfg.label_vote, bool):
-        bad(f"label_vote must be true or false, got {cfg.label_vote!r}")
+    for k in ("label_vote", "auto_pool"):
+        if not isinstance(getattr(cfg, k), bool):
+            bad(f"{k} must be true or false, got {getattr(cfg, k)!r}")
+    if cfg.leg_estimator not in ("clusters", "paper"):
+        bad(f"leg_estimator must be 'clusters' or 'paper', got {cfg.leg_estimator!r}")
     if cfg.priors not in ("fit", "fixed"):
         bad(f"priors must be 'fit' or 'fixed', got {cfg.priors!r}")
     for k in ("prior_means", "prior_widths"):

@@ -35,6 +35,7 @@ class Preprocessed:
     #: (T, H/p, ceil(W/p/8)) uint8: I0 OR-pooled by p = :func:`preview_pool` and bit-packed along
     #: x, for display only (``roi_frames.npz`` of a run directory, ``neuromap animate``)
     preview: np.ndarray | None = None
+    pooling: dict = field(default_factory=dict)   # auto ROI with auto_pool: the and_block etc. used (cfg keys)
 
     @property
     def n_frames(self) -> int:
@@ -207,13 +208,33 @@ def preprocess(rec: Recording, cfg: ModelConfig, roi=None, *, progress=None) -> 
     if len(rec) == 0:
         raise UserError(f"{rec.meta.get('source', 'recording')}: recording holds no events")
     roi = cfg.roi if roi is None else roi
+    pooling = {}
     if roi == "auto":
-        from neuromap.frames.roi import auto_roi
+        from neuromap.frames.roi import activity_map
 
-        roi = auto_roi(rec.events, rec.sensor_size, size=cfg.roi_size, block=cfg.and_block,
-                       window_us=int(round(cfg.dt * 1e6)))
-    return preprocess_chunks(_array_chunks(rec.events), rec.sensor_size, cfg, roi, duration_us=rec.duration_us,
-                             progress=progress)
+        roi, pooling = auto_window(activity_map(rec.events, rec.sensor_size, int(round(cfg.dt * 1e6))),
+                                   rec.sensor_size, cfg)
+        cfg = cfg.replace(**pooling)
+    pre = preprocess_chunks(_array_chunks(rec.events), rec.sensor_size, cfg, roi, duration_us=rec.duration_us,
+                            progress=progress)
+    pre.pooling = pooling
+    return pre
+
+
+def auto_window(activity, sensor_size, cfg: ModelConfig) -> tuple[tuple, dict]:
+    """The 'auto' region of interest and (with ``cfg.auto_pool``) the pooling it needs: ROI side
+    and Andpool block from the robot's extent so that I10 stays ``input_side`` square
+    (:func:`neuromap.frames.roi.pooling_for_extent`); without auto_pool the model's roi_size and
+    and_block (pooling = {})."""
+    from neuromap.frames.roi import activity_extent, auto_roi_from_activity, pooling_for_extent
+
+    pooling = {}
+    size, block = cfg.roi_size, cfg.and_block
+    if cfg.auto_pool:
+        pooling = pooling_for_extent(activity_extent(activity, sensor_size), sensor_size, cfg.input_side,
+                                     cfg.and_block)
+        size, block = pooling["roi_size"], pooling["and_block"]
+    return auto_roi_from_activity(activity, sensor_size, size, block), pooling
 
 
 def preprocess_path(path, cfg: ModelConfig, roi=None, *, chunk_events: int = 1_000_000,
@@ -224,14 +245,16 @@ def preprocess_path(path, cfg: ModelConfig, roi=None, *, chunk_events: int = 1_0
 
     roi = cfg.roi if roi is None else roi
     win = int(round(cfg.dt * 1e6))
+    pooling = {}
     if roi == "auto":
-        from neuromap.frames.roi import ActivityAccumulator, auto_roi_from_activity
+        from neuromap.frames.roi import ActivityAccumulator
 
         with open_stream(path, chunk_events) as st:
             acc = ActivityAccumulator(st.sensor_size, win)
             for chunk in st:
                 acc.add(chunk)
-            roi = auto_roi_from_activity(acc.map, st.sensor_size, cfg.roi_size, cfg.and_block)
+            roi, pooling = auto_window(acc.map, st.sensor_size, cfg)
+        cfg = cfg.replace(**pooling)
     with open_stream(path, chunk_events) as st:
         try:
             pre = preprocess_chunks(st, st.sensor_size, cfg, roi, duration_us=st.duration_us, progress=progress,
@@ -240,6 +263,7 @@ def preprocess_path(path, cfg: ModelConfig, roi=None, *, chunk_events: int = 1_0
             msg = str(exc)
             raise UserError(msg if msg.startswith(str(path)) else f"{path}: {msg}") from None
         pre.meta.update(sensor_size=list(st.sensor_size), format=st.format)
+    pre.pooling = pooling
     return pre
 
 

@@ -21,15 +21,19 @@ def add_parser(sub) -> None:
     p.add_argument("--gait", default="train",
                    help='train, tripod, wave, ripple or a sequence like "1,3,5|2,4,6" (default: train)')
     p.add_argument("--loops", type=int, default=1, help="repetitions of the gait (default 1)")
-    p.add_argument("--seed", type=int, default=0, help="random seed; same seed, same recording (default 0)")
-    p.add_argument("--noise-hz", type=float, default=0.1,
+    p.add_argument("--seed", type=int, default=0,
+                   help="random seed; same seed, same recording (and, with --robot random, same robot) (default 0)")
+    p.add_argument("--robot", default=None, metavar="random|NAME|FILE.toml",
+                   help="the robot to render: 'random' draws one from models/robots/population.toml with --seed, "
+                        "a shipped name (default) or a robot file; options given explicitly override its values")
+    p.add_argument("--noise-hz", type=float, default=None,
                    help="background activity per pixel, Hz, both polarities (default 0.1)")
     p.add_argument("--centre", "--center", default=None, metavar="X,Y",
                    help="body centre on the 1280x800 sensor in pixels (default: sensor centre)")
-    p.add_argument("--rotation", type=float, default=0.0, metavar="DEG",
+    p.add_argument("--rotation", type=float, default=None, metavar="DEG",
                    help="heading in degrees, pixel axes: positive turns the robot clockwise on screen (default 0)")
-    p.add_argument("--cycle", type=float, default=1.2, metavar="S", help="one leg's CPG cycle, s (default 1.2)")
-    p.add_argument("--pause", type=float, default=0.8, metavar="S",
+    p.add_argument("--cycle", type=float, default=None, metavar="S", help="one leg's CPG cycle, s (default 1.2)")
+    p.add_argument("--pause", type=float, default=None, metavar="S",
                    help="pause between groups, s (default 0.8: a 12 s train loop)")
     p.add_argument("--no-texture", action="store_true", help="plain floor")
     p.add_argument("--even-lighting", action="store_true", help="no vignetting or light gradient")
@@ -55,6 +59,38 @@ def parse_centre(text):
     return x, y
 
 
+def _robot(args):
+    """The robot of ``--robot`` (default robot without it) with explicitly given options applied."""
+    from dataclasses import replace
+
+    from neuromap.events.synth.robot import Robot, draw_robot, load_robot
+
+    if args.robot is None:
+        rob = Robot()
+    elif args.robot == "random":
+        rob = draw_robot(args.seed)
+    else:
+        rob = load_robot(args.robot)
+    kw = {}
+    if args.noise_hz is not None:
+        kw["noise_hz"] = args.noise_hz
+    if args.cycle is not None:
+        kw["cycle_s"] = args.cycle
+    if args.pause is not None:
+        kw["pause_s"] = args.pause
+    if args.rotation is not None:
+        kw["rotation_deg"] = args.rotation
+    if args.centre is not None:
+        kw["centre"] = parse_centre(args.centre)
+    if args.no_texture:
+        kw["texture"] = 0.0
+    if args.even_lighting:
+        kw["uneven_lighting"] = False
+    if args.no_hot_pixels:
+        kw["hot_pixel_fraction"] = 0.0
+    return replace(rob, **kw)
+
+
 def run(args) -> int:
     from neuromap.events.io import format_for
     from neuromap.events.synth import gaits
@@ -68,26 +104,27 @@ def run(args) -> int:
     g = gaits.parse_gait(args.gait)
     if args.loops < 1:
         raise UserError(f"--loops must be >= 1, got {args.loops}")
-    if not math.isfinite(args.noise_hz) or args.noise_hz < 0:
+    if args.noise_hz is not None and (not math.isfinite(args.noise_hz) or args.noise_hz < 0):
         raise UserError(f"--noise-hz must be a non-negative number, got {args.noise_hz:g}")
     if args.seed < 0:
         raise UserError(f"--seed must be >= 0, got {args.seed}")
-    if not math.isfinite(args.rotation):
+    if args.rotation is not None and not math.isfinite(args.rotation):
         raise UserError(f"--rotation must be finite, got {args.rotation}")
     for name in ("cycle", "pause"):
         v = getattr(args, name)
-        if not math.isfinite(v) or v < 0 or (name == "cycle" and v == 0):
+        if v is not None and (not math.isfinite(v) or v < 0 or (name == "cycle" and v == 0)):
             raise UserError(f"--{name} must be a {'positive' if name == 'cycle' else 'non-negative'} number of seconds")
-    centre = parse_centre(args.centre)
 
     from neuromap.workflows.synth import synth_to_file
 
-    rec, truth, tpath = synth_to_file(out, g, loops=args.loops, seed=args.seed, noise_hz=args.noise_hz, centre=centre,
-                                      rotation_deg=args.rotation, cycle_s=args.cycle, pause_s=args.pause,
-                                      texture=not args.no_texture, uneven_lighting=not args.even_lighting,
-                                      hot_pixels=not args.no_hot_pixels, recut_from=args.recut_from,
-                                      preview=args.preview)
+    rob = _robot(args)
+    rec, truth, tpath = synth_to_file(out, g, loops=args.loops, seed=args.seed, robot=rob,
+                                      recut_from=args.recut_from, preview=args.preview)
     dur = rec.duration_us / 1e6
+    if args.robot and not args.recut_from:
+        print(f"robot {rob.name}: {rob.geometry.body_shape} body, {rob.sensor[0]}x{rob.sensor[1]} sensor, "
+              f"cycle {rob.cycle_s:g} s, pause {rob.pause_s:g} s, leg order {rob.train_gait}, "
+              f"noise {rob.noise_hz:.2f} Hz", file=sys.stdout)
     print(f"wrote {out}: {len(rec):,} events, {dur:g} s ({len(rec) / max(dur, 1e-9):,.0f} events/s), "
           f"gait {truth.params.get('gait')}, {len(truth.movements)} movements; truth {tpath}", file=sys.stdout)
     return 0

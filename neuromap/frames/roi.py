@@ -25,6 +25,17 @@ must lie inside the sensor, and for the SNN w and h must be multiples of the And
    percentiles along x and along y; the window of side ``size`` is centred on their midpoints
    and clamped to lie inside the sensor.
 
+:func:`pooling_for_extent` sizes the window for sensors of every size (issue 10): the paper's
+600x600 window and 10x10 Andpool are for a robot ~500 px across on a 1280x800 CeleX; on a
+346x260 DAVIS they cannot exist. :func:`activity_extent` measures the robot's extent E (px) from
+the same activity map (steps 2-3 with 8x8-pixel cells; E = twice the 99th weighted percentile of the active cells'
+distance from their weighted centre, plus a cell: a diameter, the same at any rotation);
+the Andpool block is then :math:`b = \lceil 1.05\,E / n \rceil` (n = 60, I10's side), at most
+:math:`\lfloor \min(W, H) / n \rfloor`, and the window's side is :math:`n\,b`, so I10 stays
+60x60 and the SNN, every backend and the energy counters see the same 3600 inputs; what changes
+is how many sensor pixels one I10 pixel ANDs (b x b) and the I_body pooling (2 x b/2 for even b,
+1 x b for odd b).
+
 With no active cell after step 3 the centre of A (or of the sensor, for no events at all) is
 used. A sensor smaller than ``size`` in a dimension is a :class:`UserError` by default (the
 trained network's input size is fixed: silently shrinking the window would change it); with
@@ -41,7 +52,8 @@ try:
 except ImportError:  # pragma: no cover
     _nb = None
 
-__all__ = ["check_roi", "parse_roi", "auto_roi", "auto_roi_from_activity", "activity_map", "ActivityAccumulator"]
+__all__ = ["check_roi", "parse_roi", "auto_roi", "auto_roi_from_activity", "activity_map", "ActivityAccumulator",
+           "activity_extent", "pooling_for_extent"]
 
 
 def _sensor(sensor_size) -> tuple[int, int]:
@@ -285,3 +297,52 @@ def auto_roi_from_activity(activity: np.ndarray, sensor_size, size: int = 600, b
     x0 = int(np.clip(int(round(centre[0] - w / 2.0)), 0, W - w))
     y0 = int(np.clip(int(round(centre[1] - h / 2.0)), 0, H - h))
     return x0, y0, w, h
+
+
+def _active_cells(a: np.ndarray, block: int):
+    """Steps 2-3 of the module doc: (median-filtered map, background median, above-background
+    excess per ``block`` cell, grid shape)."""
+    from scipy import ndimage
+
+    H, W = a.shape
+    af = ndimage.median_filter(a, size=3, mode="nearest")
+    m = float(np.median(af))
+    gh, gw = -(-H // block), -(-W // block)
+    pad = np.full((gh * block, gw * block), m, dtype=np.float64)
+    pad[:H, :W] = af
+    g = pad.reshape(gh, block, gw, block).sum(axis=(1, 3))
+    mg = float(np.median(g))
+    sg = max(1.4826 * float(np.median(np.abs(g - mg))), np.sqrt(max(mg, 0.0)), 1.0)
+    return af, m, np.maximum(g - (mg + 4.0 * sg), 0.0)
+
+
+def activity_extent(activity: np.ndarray, sensor_size, cell: int = 8) -> float | None:
+    """Extent (px) of the above-background activity (see the module doc), None if there is none."""
+    W, H = _sensor(sensor_size)
+    a = np.asarray(activity).astype(np.float32)
+    if a.shape != (H, W):
+        raise UserError(f"activity map must be ({H}, {W}) for the {W}x{H} sensor, got {a.shape}")
+    _, _, eg = _active_cells(a, cell)
+    if not eg.any():
+        return None
+    ys, xs = np.nonzero(eg)
+    wv = eg[ys, xs]
+    cx, cy = (xs * wv).sum() / wv.sum(), (ys * wv).sum() / wv.sum()
+    r = np.hypot(xs - cx, ys - cy)
+    o = np.argsort(r)
+    c = np.cumsum(wv[o])
+    r99 = float(r[o][min(int(np.searchsorted(c, 0.99 * c[-1])), r.size - 1)])
+    return float((2.0 * r99 + 1.0) * cell)
+
+
+def pooling_for_extent(extent: float | None, sensor_size, cells: int = 60, default_block: int = 10) -> dict:
+    """``{"roi_size", "and_block", "body_and_block", "body_or_block"}`` for a robot ``extent`` px
+    across (module doc); ``default_block`` when the extent is unknown, shrunk to fit the sensor."""
+    W, H = _sensor(sensor_size)
+    fit = min(W, H) // cells
+    if fit < 1:
+        raise UserError(f"the {W}x{H} sensor is smaller than {cells}x{cells} pixels: no {cells}x{cells} I10 fits")
+    b = default_block if extent is None else int(np.ceil(1.15 * float(extent) / cells))
+    b = int(min(max(b, 1), fit))
+    body_and = 2 if b % 2 == 0 else 1
+    return {"roi_size": cells * b, "and_block": b, "body_and_block": body_and, "body_or_block": b // body_and}

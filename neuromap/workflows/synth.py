@@ -12,10 +12,13 @@ from pathlib import Path
 
 def synth_to_file(out, gait, *, loops: int = 1, seed: int = 0, noise_hz: float = 0.1, centre=None,
                   rotation_deg: float = 0.0, cycle_s: float = 1.2, pause_s: float = 0.8, texture: bool = True,
-                  uneven_lighting: bool = True, hot_pixels: bool = True, recut_from=None, preview=None):
+                  uneven_lighting: bool = True, hot_pixels: bool = True, recut_from=None, preview=None, robot=None):
     """Render ``gait`` (parsed, :func:`neuromap.events.synth.gaits.parse_gait`) or re-cut
     ``recut_from`` (a recording with its truth file) into it; write ``out`` and its
-    ``.truth.json`` (and the preview PNG). Returns (recording, truth, truth path)."""
+    ``.truth.json`` (and the preview PNG). Returns (recording, truth, truth path).
+    ``robot``: a :class:`~neuromap.events.synth.robot.Robot` to render (its timing, appearance,
+    camera and pose replace the keyword arguments above; ``train`` = one leg at a time in its
+    leg order); the truth then records it."""
     from neuromap.events.io import read_recording, write_recording
     from neuromap.events.synth import gaits
     from neuromap.events.truth import load_truth, truth_path
@@ -27,6 +30,12 @@ def synth_to_file(out, gait, *, loops: int = 1, seed: int = 0, noise_hz: float =
         src = read_recording(recut_from)
         truth_src = load_truth(recut_from, required=True)
         rec, truth = recut(src, truth_src, gait, loops)
+    elif robot is not None:
+        from neuromap.events.synth.robot import render_robot
+
+        is_train = gait.name == "train"
+        gaits.schedule(robot.train_gait if is_train else gait, loops, robot.cycle_s, robot.pause_s)
+        rec, truth = render_robot(robot, "train" if is_train else gait, loops, seed)
     else:
         from neuromap.events.synth import synthesize
 

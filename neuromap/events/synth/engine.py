@@ -68,7 +68,7 @@ def synthesize(gait="train", loops: int = 1, seed: int = 0, noise_hz: float = 0.
                rotation: float = 0.0, *, sensor_size=CELEX5_SENSOR, cycle_s: float = 1.2,
                pause_s: float = 0.8, geometry: HexapodGeometry | None = None,
                dvs: DVSParams | None = None, texture: float = 0.12, uneven_lighting: bool = True,
-               hot_pixels: bool = True, max_step_px: float = 0.4, max_step_us: float = 2000.0,
+               hot_pixels: bool = True, light_gain: float = 0.9, floor: float = 0.6, max_step_px: float = 0.4, max_step_us: float = 2000.0,
                sway_step_us: float = 20000.0) -> tuple[Recording, GroundTruth]:
     """Render the expert hexapod walking ``gait`` and convert it to DVS events.
 
@@ -104,7 +104,8 @@ def synthesize(gait="train", loops: int = 1, seed: int = 0, noise_hz: float = 0.
 
     ss = np.random.SeedSequence(seed_i)
     rng_bg, rng_pix, rng_noise, rng_jit = (np.random.default_rng(s) for s in ss.spawn(4))
-    refl, light = background((W, H), rng_bg, texture=texture, uneven_lighting=uneven_lighting)
+    refl, light = background((W, H), rng_bg, texture=texture, uneven_lighting=uneven_lighting,
+                             light_gain=light_gain, floor=floor)
 
     # scene at rest -> initial log intensity
     rest = Sprite(geom, place, LEGS)
@@ -155,6 +156,7 @@ def synthesize(gait="train", loops: int = 1, seed: int = 0, noise_hz: float = 0.
             "noise_hz": noise_hz, "cycle_s": float(cycle_s), "pause_s": float(pause_s),
             "slot_s": _gaits.slot_us(g, cycle_s, pause_s) / 1e6, "duration_us": int(duration),
             "sensor_size": [W, H], "texture": texture, "uneven_lighting": bool(uneven_lighting),
+            "light_gain": float(light_gain), "floor": float(floor),
             "dvs": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(params).items()},
             "max_step_px": max_step_px, "max_step_us": max_step_us, "sway_step_us": sway_step_us,
             "piece_margin_us": int(round(pause_s * 1e6)) // 2}

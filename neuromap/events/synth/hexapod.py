@@ -16,7 +16,8 @@ screen** (from +x toward +y). This is the convention of the leg estimator's angl
 A body-frame point ``q`` lands on the sensor at ``centre + R(r) q`` with
 ``R(r) = [[cos r, -sin r], [sin r, cos r]]``.
 
-Legs: each leg has two segments in a straight line from its hip on the body outline: the coxa
+Legs (default geometry; a robot file can change every size, the rest angles, the body outline
+and bend the knee, see :mod:`neuromap.events.synth.robot`): each leg has two segments in a straight line from its hip on the body outline: the coxa
 (servo bracket, ``coxa_length`` x ``coxa_width``) and the femur/tibia (``femur_length`` x
 ``femur_width``) ending in a foot pad (disc of ``foot_radius``). Two servos per leg, as on the
 paper's robot: the hip-swing servo turns the whole leg about the vertical axis at the hip by
@@ -106,9 +107,17 @@ class HexapodGeometry:
     coxa_reflectance: float = 0.14
     femur_reflectance: float = 0.30
     foot_reflectance: float = 0.22
+    body_shape: str = "rounded_box"   # "rounded_box", "ellipse" or "hexagon" (outline of the body)
+    rest_angles: tuple = (45.0, 90.0, 135.0)   # deg from the heading of the front, middle, rear legs at rest
+    knee_bend: float = 0.0            # rad; femur/tibia turned from the coxa's direction (toward the rear, mirrored per side)
 
     def leg_length(self) -> float:
         return self.coxa_length + self.femur_length + self.foot_radius
+
+    def rest_deg(self, leg: int) -> float:
+        """Rest direction of ``leg`` in the body frame, degrees from the heading toward the right."""
+        row = {1: 0, 6: 0, 2: 1, 5: 1, 3: 2, 4: 2}[leg]
+        return LEG_SIDE[leg] * float(self.rest_angles[row])
 
     def hip_body(self, leg: int) -> np.ndarray:
         """Hip of ``leg`` in the body frame (x forward, y right)."""
@@ -155,9 +164,11 @@ def joint_angles(u, geom: HexapodGeometry):
     return psi, phi
 
 
-def leg_direction(leg: int, psi) -> np.ndarray:
-    """Body-frame angle of ``leg``'s segments for hip swing ``psi``."""
-    return np.deg2rad(LEG_REST_DEG[leg]) - LEG_SIDE[leg] * np.asarray(psi, dtype=float)
+def leg_direction(leg: int, psi, geom: HexapodGeometry | None = None) -> np.ndarray:
+    """Body-frame angle of ``leg``'s coxa for hip swing ``psi`` (rest angles of ``geom``, default
+    :data:`LEG_REST_DEG`)."""
+    rest = LEG_REST_DEG[leg] if geom is None else geom.rest_deg(leg)
+    return np.deg2rad(rest) - LEG_SIDE[leg] * np.asarray(psi, dtype=float)
 
 
 def leg_points(leg: int, psi, phi, geom: HexapodGeometry, place: Placement, sway=(0.0, 0.0)):
@@ -165,10 +176,13 @@ def leg_points(leg: int, psi, phi, geom: HexapodGeometry, place: Placement, sway
 
     ``sway`` (..., 2) is the body shift on the sensor, added to every point.
     """
-    a = leg_direction(leg, psi)
+    a = leg_direction(leg, psi, geom)
     d = np.stack([np.cos(a), np.sin(a)], axis=-1)
     hip = geom.hip_body(leg)
     knee = hip + geom.coxa_length * d
+    if geom.knee_bend:
+        af = a + LEG_SIDE[leg] * geom.knee_bend
+        d = np.stack([np.cos(af), np.sin(af)], axis=-1)
     foot = knee + (geom.femur_length * np.cos(np.asarray(phi, dtype=float)))[..., None] * d
     sw = np.asarray(sway, dtype=float)
     to = place.to_sensor
@@ -227,7 +241,7 @@ def describe_pose(geom: HexapodGeometry, place: Placement) -> dict:
         hip, knee, foot = leg_points(k, 0.0, 0.0, geom, place)
         legs[str(k)] = {"name": LEG_NAMES[k], "hip_xy": hip.round(2).tolist(), "knee_xy": knee.round(2).tolist(),
                         "foot_xy": foot.round(2).tolist(),
-                        "rest_angle_rad": round(float(leg_direction(k, 0.0) + place.rotation), 6)}
+                        "rest_angle_rad": round(float(leg_direction(k, 0.0, geom) + place.rotation), 6)}
     return {"centre_x": float(place.cx), "centre_y": float(place.cy), "rotation_rad": float(place.rotation),
             "rotation_convention": "heading on the sensor is (cos r, sin r) in pixel axes (y down): "
                                    "positive r turns the robot clockwise on screen",

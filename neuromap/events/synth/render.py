@@ -9,7 +9,8 @@ under an illumination :math:`\ell`.
 * light (``uneven_lighting``): :math:`\ell = g\,(1 - v\,r^2)(1 + b\,\hat x)` with r the distance
   from a point off the sensor centre normalised by the half-diagonal, v = 0.35 (vignetting and a
   lamp off to one side), b = 0.15 a linear gradient along a random direction :math:`\hat x`;
-  g = 0.9. Without it, :math:`\ell = 0.9`.
+  g = ``light_gain`` (0.9). Without it, :math:`\ell = g`. The floor's mean reflectance 0.6 is
+  ``floor`` (a robot file can change both).
 * the robot: shapes with signed distance d (capsules for leg segments, discs for the feet, rounded
   rectangles for the body and its parts) and coverage :math:`\alpha = \mathrm{clip}(1/2 - d, 0, 1)`
   (one-pixel anti-aliasing), composited bottom to top with "over":
@@ -39,7 +40,7 @@ from neuromap.events.synth.hexapod import LEGS, HexapodGeometry, Placement, leg_
 
 
 def background(sensor_size, rng: np.random.Generator, *, texture: float = 0.12,
-               uneven_lighting: bool = True):
+               uneven_lighting: bool = True, light_gain: float = 0.9, floor: float = 0.6):
     """(floor reflectance, light) as float32 arrays (H, W)."""
     W, H = sensor_size
     if texture > 0:
@@ -47,10 +48,10 @@ def background(sensor_size, rng: np.random.Generator, *, texture: float = 0.12,
         coarse = ndimage.gaussian_filter(rng.standard_normal((H, W)).astype(np.float32), 6.0)
         n = fine / (fine.std() + 1e-12) * 0.5 + coarse / (coarse.std() + 1e-12)
         n /= n.std() + 1e-12
-        refl = 0.6 * (1 + texture * np.clip(n, -3, 3))
+        refl = floor * (1 + texture * np.clip(n, -3, 3))
     else:
         rng.standard_normal(2)  # keep the stream position independent of texture
-        refl = np.full((H, W), 0.6, dtype=np.float32)
+        refl = np.full((H, W), floor, dtype=np.float32)
     if uneven_lighting:
         ang = rng.uniform(0, 2 * np.pi)
         off = rng.uniform(-0.25, 0.25, 2) * np.array([W, H])
@@ -58,10 +59,10 @@ def background(sensor_size, rng: np.random.Generator, *, texture: float = 0.12,
         cx, cy = W / 2 + off[0], H / 2 + off[1]
         r2 = ((x - cx) ** 2 + (y - cy) ** 2) / ((W / 2) ** 2 + (H / 2) ** 2)
         g = ((x - W / 2) * math.cos(ang) + (y - H / 2) * math.sin(ang)) / (W / 2)
-        light = 0.9 * (1 - 0.35 * r2) * (1 + 0.15 * g)
+        light = light_gain * (1 - 0.35 * r2) * (1 + 0.15 * g)
     else:
         rng.uniform(0, 1, 3)
-        light = np.full((H, W), 0.9, dtype=np.float32)
+        light = np.full((H, W), light_gain, dtype=np.float32)
     return np.clip(refl, 0.05, 1.0).astype(np.float32), np.clip(light, 0.05, 1.0).astype(np.float32)
 
 
@@ -168,25 +169,110 @@ class RoundRect:
         return np.clip(0.5 - d, 0.0, 1.0)
 
 
+@dataclass(frozen=True)
+class Ellipse:
+    """Ellipse of half axes (hl along ``angle``, hw across); signed distance approximated by
+    :math:`d \approx (k_0 - 1)\,k_0/k_1` with :math:`k_0 = |p/r|`, :math:`k_1 = |p/r^2|` (exact on
+    the axes, within a few % of a pixel elsewhere for the aspect ratios used: enough for 1-px
+    anti-aliasing)."""
+
+    cx: float
+    cy: float
+    hl: float
+    hw: float
+    angle: float
+    refl: float
+
+    def bbox(self):
+        e = max(self.hl, self.hw) + 1
+        return (self.cx - e, self.cy - e, self.cx + e, self.cy + e)
+
+    def reflectance(self, xs, ys):
+        return self.refl
+
+    def alpha(self, xs, ys):
+        c, s = math.cos(self.angle), math.sin(self.angle)
+        px = xs - self.cx
+        py = ys - self.cy
+        u = (px * c + py * s)
+        v = (py * c - px * s)
+        k0 = np.sqrt((u / self.hl) ** 2 + (v / self.hw) ** 2)
+        k1 = np.sqrt((u / self.hl ** 2) ** 2 + (v / self.hw ** 2) ** 2)
+        d = np.where(k1 > 1e-9, k0 * (k0 - 1) / np.maximum(k1, 1e-9), -min(self.hl, self.hw))
+        return np.clip(0.5 - d, 0.0, 1.0)
+
+
+@dataclass(frozen=True)
+class Hexagon:
+    """Elongated hexagon: points at (+-hl, 0) on the heading, flat sides at +-hw across, the
+    corners of the flat sides at +-hl/2 along the heading. Signed distance = the largest distance
+    to the six edge lines (exact inside and off the edges, slightly rounded off the corners)."""
+
+    cx: float
+    cy: float
+    hl: float
+    hw: float
+    angle: float
+    refl: float
+
+    def bbox(self):
+        e = math.hypot(self.hl, self.hw) + 1
+        return (self.cx - e, self.cy - e, self.cx + e, self.cy + e)
+
+    def reflectance(self, xs, ys):
+        return self.refl
+
+    def alpha(self, xs, ys):
+        c, s = math.cos(self.angle), math.sin(self.angle)
+        px = xs - self.cx
+        py = ys - self.cy
+        u = np.abs(px * c + py * s)
+        v = np.abs(py * c - px * s)
+        # slanted edge from (hl, 0) to (hl/2, hw): outward normal (hw, hl/2) normalised
+        n = math.hypot(self.hw, self.hl / 2)
+        d1 = (u * self.hw + v * self.hl / 2 - self.hl * self.hw) / n
+        d2 = v - self.hw
+        d = np.maximum(d1, d2)
+        return np.clip(0.5 - d, 0.0, 1.0)
+
+
 def body_shapes(geom: HexapodGeometry, place: Placement, sway=(0.0, 0.0)) -> list:
-    """Body, controller board and its parts (drawn in this order), on the sensor."""
+    """Body, controller board and its parts (drawn in this order), on the sensor.
+
+    The body outline is ``geom.body_shape``; the parts on top keep their default proportions,
+    scaled with the body (default body 250 x 150 px)."""
     R = place.rotation
+    L, Wd = geom.body_length, geom.body_width
+    fl, fw = L / 250.0, Wd / 150.0
+    fs = min(fl, fw)
+
+    def at(fx, fy):
+        return place.to_sensor([fx, fy]) + np.asarray(sway)
 
     def rect(fx, fy, hl, hw, corner, refl):
-        x, y = place.to_sensor([fx, fy]) + np.asarray(sway)
+        x, y = at(fx, fy)
         return RoundRect(float(x), float(y), hl, hw, corner, R, refl)
 
-    L, Wd = geom.body_length, geom.body_width
     b = geom.board_reflectance
+    cx, cy = at(0, 0)
+    if geom.body_shape == "ellipse":
+        body = Ellipse(float(cx), float(cy), L / 2, Wd / 2, R, geom.body_reflectance)
+        board = 0.27
+    elif geom.body_shape == "hexagon":
+        body = Hexagon(float(cx), float(cy), L / 2, Wd / 2, R, geom.body_reflectance)
+        board = 0.27
+    else:
+        body = rect(0, 0, L / 2, Wd / 2, geom.body_corner, geom.body_reflectance)
+        board = 0.32
     return [
-        rect(0, 0, L / 2, Wd / 2, geom.body_corner, geom.body_reflectance),
-        rect(8, 0, 0.32 * L, 0.30 * Wd, 6, b),                     # controller board
-        rect(-0.27 * L, 0, 0.12 * L, 0.26 * Wd, 5, 0.04),          # battery pack
-        rect(30, -14, 16, 16, 2, 0.06),                            # processor
-        rect(-12, 18, 10, 7, 1, 0.06),
-        rect(60, 20, 7, 12, 1, 0.55),                              # connectors (bright)
-        rect(-30, -20, 6, 6, 1, 0.55),
-        rect(0.40 * L, 0, 8, 18, 4, 0.03),                         # camera/sensor head at the front
+        body,
+        rect(8 * fl, 0, board * L, 0.30 * Wd, 6 * fs, b),             # controller board
+        rect(-0.27 * L, 0, 0.12 * L, 0.26 * Wd, 5 * fs, 0.04),        # battery pack
+        rect(30 * fl, -14 * fw, 16 * fs, 16 * fs, 2 * fs, 0.06),       # processor
+        rect(-12 * fl, 18 * fw, 10 * fs, 7 * fs, 1 * fs, 0.06),
+        rect(60 * fl, 20 * fw, 7 * fs, 12 * fs, 1 * fs, 0.55),         # connectors (bright)
+        rect(-30 * fl, -20 * fw, 6 * fs, 6 * fs, 1 * fs, 0.55),
+        rect(0.40 * L, 0, 8 * fs, 18 * fs, 4 * fs, 0.03),              # camera/sensor head at the front
     ]
 
 

@@ -1,0 +1,227 @@
+r"""Robust leg estimator (the default): which leg made the lit I10 pixels of a training frame,
+assuming nothing about pauses, leg order, the body's own events or the robot's pose.
+
+The paper's Algorithm 2 (:mod:`neuromap.task.legs`, ``leg_estimator = "paper"``) takes the angle
+from a body centroid of the last ten frames to the lit pixels and needs the training video to
+move the legs in the order 1..6 with pauses between them. On other robots the per-frame angle
+spreads 35-42 degrees around its leg's mean while neighbouring legs sit ~50 degrees apart (issue 10).
+This estimator uses where the lit pixels are, over the whole recording, and how they move in time.
+
+Method (I10 frames :math:`I_{10}[t]`, cells (x, y) = (column, row)):
+
+1. **Frame position.** The lit cells of a frame are split into 8-connected blobs after a one-cell
+   dilation; the frame's position :math:`p_t` is the centroid of its largest blob (ties: the one
+   nearest the previous position). A frame whose blobs lie more than ``jump_cells`` apart is a
+   *multi-blob* frame (two legs at once, or a stray block).
+2. **Tracks.** Consecutive lit frames belong to one track while the position moves less than
+   ``jump_cells`` (3 cells: a foot moves <= ~1 cell per 40 ms frame) and no more than
+   ``track_gap_s`` (0.5 s) passes without a lit frame; a jump or a long gap starts a new track.
+   A track is the foot of one leg moving continuously; no pause between legs is needed, only that
+   two legs' foot paths do not touch (:mod:`neuromap.events.synth.robot` keeps them at least 1.5
+   foot diameters apart).
+3. **Legs in space.** The tracks' mean positions are clustered into six groups (Ward linkage,
+   each track counted once, tracks of a single frame left out): the tracks of one leg repeat at
+   the same place loop after loop, those of different legs lie apart. Single-frame tracks get the
+   group of the nearest track mean within ``jump_cells``, else no label.
+4. **Movements by change of leg.** Consecutive tracks of the same group form one movement; a
+   movement ends where the group changes, whatever the time between them. A track of at most
+   ``stray_frames`` (2) frames between two tracks of the same other group is a stray and loses
+   its label. Every frame of a movement gets its group.
+5. **Which group is which leg** (1 left-front, 2 left-middle, 3 left-rear, 4 right-rear,
+   5 right-middle, 6 right-front). A CPG cycle starts with the forward swing (the paper's CPG and
+   the student's), so the first half of each movement lies ahead of its second half: the sum over
+   movements of (mean position of the first half - mean of the second half) points along the
+   heading :math:`h`. In the robot's frame (x along h, y to its right: h turned 90 degrees
+   clockwise on screen, pixel y down), the three groups with the smallest y are the left legs,
+   1, 2, 3 from front (largest x) to rear; the other three are 6, 5, 4 from front to rear. This
+   assumes an unmirrored camera looking down on the robot (a mirrored image swaps left and right).
+
+Bad input (:class:`~neuromap.errors.UserError`, exit 2): no lit frame; more than
+``max_multi_blob`` (25 %) of lit frames showing two separate blobs (legs moving together);
+fewer than six groups of tracks, or two groups whose means lie closer than ``same_leg_cells``
+(a leg split in two because another never moved: fewer than one movement per leg).
+
+Confidence (reported in ``training.json``): per movement, the fraction of its lit cells lying
+nearer its own group's mean position than any other group's; per leg, the mean of that; the heading's
+consistency :math:`|\sum d_j| / \sum |d_j|` (1 = every movement agrees on the heading).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from neuromap.errors import UserError
+
+N_LEGS = 6
+
+
+@dataclass
+class ClusterEstimate:
+    labels: np.ndarray            # (T,) leg 1..6 per frame, 0 = none
+    theta: np.ndarray             # (T,) rad, angle from the legs' centre to the frame position (NaN: none)
+    centres: np.ndarray           # (6, 2) mean (x, y) I10 position of each leg's tracks
+    heading: np.ndarray           # (2,) unit vector on I10 (x, y)
+    heading_consistency: float
+    movements: list = field(default_factory=list)   # [(leg, first frame, last frame, confidence)]
+    multi_blob_fraction: float = 0.0
+
+    def per_leg(self) -> list[dict]:
+        out = []
+        for leg in range(1, N_LEGS + 1):
+            mv = [m for m in self.movements if m[0] == leg]
+            out.append({"leg": leg, "movements": len(mv), "frames": int((self.labels == leg).sum()),
+                        "confidence": float(np.mean([m[3] for m in mv])) if mv else None})
+        return out
+
+
+def _blobs(cells: np.ndarray):
+    """8-connected groups (after a one-cell dilation) of lit cells (n, 2) [row, col]."""
+    from scipy import ndimage
+
+    if len(cells) == 1:
+        return [cells]
+    r0, c0 = cells.min(axis=0)
+    img = np.zeros(tuple(cells.max(axis=0) - (r0, c0) + 3), dtype=bool)
+    img[cells[:, 0] - r0 + 1, cells[:, 1] - c0 + 1] = True
+    lab, n = ndimage.label(ndimage.binary_dilation(img, np.ones((3, 3), bool)), np.ones((3, 3), bool))
+    k = lab[cells[:, 0] - r0 + 1, cells[:, 1] - c0 + 1]
+    return [cells[k == i] for i in range(1, n + 1)]
+
+
+def frame_positions(i10: np.ndarray, jump_cells: float):
+    """(positions (T, 2) x, y with NaN where unlit, multi-blob flags (T,), lit cells per frame)."""
+    T = len(i10)
+    pos = np.full((T, 2), np.nan)
+    multi = np.zeros(T, dtype=bool)
+    cells = [None] * T
+    prev = None
+    flat = i10.reshape(T, -1)
+    W = i10.shape[2]
+    for t in np.flatnonzero(flat.any(axis=1)):
+        idx = np.flatnonzero(flat[t])
+        c = np.stack([idx // W, idx % W], axis=1)
+        cells[t] = c
+        bl = _blobs(c)
+        if len(bl) > 1:
+            cents = np.array([b.mean(axis=0)[::-1] for b in bl])
+            d = np.hypot(*(cents[:, None] - cents[None]).transpose(2, 0, 1))
+            multi[t] = d.max() > jump_cells
+            sizes = np.array([len(b) for b in bl])
+            best = np.flatnonzero(sizes == sizes.max())
+            if len(best) > 1 and prev is not None:
+                best = best[np.argsort(np.hypot(*(cents[best] - prev).T))]
+            pos[t] = cents[best[0]]
+        else:
+            pos[t] = c.mean(axis=0)[::-1]
+        prev = pos[t]
+    return pos, multi, cells
+
+
+def tracks(pos: np.ndarray, jump_cells: float, max_gap: int) -> list[np.ndarray]:
+    """Frame indices of each track (see the module doc, step 2)."""
+    lit = np.flatnonzero(~np.isnan(pos[:, 0]))
+    out, cur = [], []
+    for t in lit:
+        if cur and (t - cur[-1] > max_gap + 1 or np.hypot(*(pos[t] - pos[cur[-1]])) > jump_cells):
+            out.append(np.array(cur))
+            cur = []
+        cur.append(t)
+    if cur:
+        out.append(np.array(cur))
+    return out
+
+
+def estimate(i10: np.ndarray, dt: float, *, jump_cells: float = 3.0, track_gap_s: float = 0.5,
+             stray_frames: int = 2, max_multi_blob: float = 0.25, same_leg_cells: float = 2.5) -> ClusterEstimate:
+    """Leg label of every frame of a one-leg-at-a-time training recording (module doc)."""
+    from scipy.cluster.hierarchy import fcluster, linkage
+
+    T = len(i10)
+    pos, multi, cells = frame_positions(i10, jump_cells)
+    lit = ~np.isnan(pos[:, 0])
+    n_lit = int(lit.sum())
+    if n_lit == 0:
+        raise UserError("the training recording shows no leg movement (no lit I10 pixel in any frame): "
+                        "record the robot moving one leg at a time, or check the region of interest (--roi)")
+    multi_frac = float(multi[lit].mean())
+    if multi_frac > max_multi_blob:
+        raise UserError(f"in {multi_frac:.0%} of the lit frames two separate places move at once: the training "
+                        f"recording must move one leg at a time (two legs always moving together cannot be told "
+                        f"apart); record a training video with one leg moving at a time")
+    trk = tracks(pos, jump_cells, max(int(round(track_gap_s / dt)), 1))
+    big = [k for k, f in enumerate(trk) if len(f) >= 2]
+    if len(big) < N_LEGS:
+        raise UserError(f"the training recording shows {len(big)} separate leg movements, fewer than one per leg "
+                        f"({N_LEGS} legs): record every leg moving at least once")
+    means = np.array([pos[trk[k]].mean(axis=0) for k in big])
+    group = np.asarray(fcluster(linkage(means, "ward"), N_LEGS, "maxclust"), dtype=int) - 1
+    centres = np.array([means[group == g].mean(axis=0) for g in range(N_LEGS)])
+    dc = np.hypot(*(centres[:, None] - centres[None]).transpose(2, 0, 1)) + np.eye(N_LEGS) * 1e9
+    if dc.min() < same_leg_cells:
+        raise UserError(f"fewer than six legs moved in the training recording (two of the six places found lie "
+                        f"{dc.min():.1f} I10 cells apart: one leg split in two): record every leg moving at "
+                        f"least once, one at a time")
+    tgroup = np.full(len(trk), -1)
+    tgroup[big] = group
+    for k, f in enumerate(trk):
+        if len(f) < 2:
+            d = np.hypot(*(means - pos[f[0]]).T)
+            j = int(np.argmin(d))
+            tgroup[k] = group[j] if d[j] <= jump_cells else -1
+    # step 4: strays, then movements by change of group
+    for k in range(1, len(trk) - 1):
+        if len(trk[k]) <= stray_frames and tgroup[k - 1] == tgroup[k + 1] != tgroup[k]:
+            tgroup[k] = -1
+    runs = []   # [group, [track indices]]
+    for k in range(len(trk)):
+        if tgroup[k] < 0:
+            continue
+        if runs and runs[-1][0] == tgroup[k]:
+            runs[-1][1].append(k)
+        else:
+            runs.append([tgroup[k], [k]])
+    # step 5: heading from the first vs second half of each movement
+    dsum, dabs = np.zeros(2), 0.0
+    for g, ks in runs:
+        fr = np.concatenate([trk[k] for k in ks])
+        if len(fr) < 4:
+            continue
+        mid = 0.5 * (fr[0] + fr[-1])
+        early, late = fr[fr <= mid], fr[fr > mid]
+        if len(early) and len(late):
+            d = pos[early].mean(axis=0) - pos[late].mean(axis=0)
+            dsum += d
+            dabs += float(np.hypot(*d))
+    nh = float(np.hypot(*dsum))
+    if nh == 0:
+        raise UserError("cannot tell the robot's heading from the training recording (no leg movement long "
+                        "enough to see its forward swing): record longer leg movements")
+    h = dsum / nh
+    right = np.array([-h[1], h[0]])               # h turned 90 deg clockwise on screen (y down)
+    rel = centres - centres.mean(axis=0)
+    bx, by = rel @ h, rel @ right
+    order = np.argsort(by)
+    left, rgt = order[:3], order[3:]
+    leg_of = np.zeros(N_LEGS, dtype=int)
+    for legs, side in (((1, 2, 3), left), ((6, 5, 4), rgt)):
+        for leg, g in zip(legs, side[np.argsort(-bx[side])]):
+            leg_of[g] = leg
+    labels = np.zeros(T, dtype=np.int8)
+    movements = []
+    for g, ks in runs:
+        fr = np.concatenate([trk[k] for k in ks])
+        labels[fr] = leg_of[g]
+        c = np.concatenate([cells[t] for t in fr])[:, ::-1].astype(float)     # (x, y)
+        near = np.argmin(np.hypot(*(c[:, None, :] - centres[None]).transpose(2, 0, 1)), axis=1)
+        conf = float(np.mean(near == g))
+        movements.append((int(leg_of[g]), int(fr[0]), int(fr[-1]), conf))
+    theta = np.full(T, np.nan)
+    c0 = centres.mean(axis=0)
+    theta[lit] = np.arctan2(c0[1] - pos[lit, 1], c0[0] - pos[lit, 0])
+    cen = np.zeros((N_LEGS, 2))
+    for g in range(N_LEGS):
+        cen[leg_of[g] - 1] = centres[g]
+    return ClusterEstimate(labels=labels, theta=theta, centres=cen, heading=h,
+                           heading_consistency=nh / dabs if dabs else 0.0, movements=movements,
+                           multi_blob_fraction=multi_frac)
