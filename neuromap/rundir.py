@@ -6,7 +6,10 @@ A **model directory** (``neuromap train REC --out MODEL_DIR``) holds
 * ``model.toml``   every parameter used (:meth:`neuromap.config.ModelConfig.to_toml`), the ROI
   and the fitted leg priors included
 * ``training.json`` :func:`training_record`: ``iterations_to_converge``, ``loops``, ``converged``,
-  ``backend``, ``recording``, ``movements_source``, ``label_accuracy``, ``priors``, ``per_loop``
+  ``backend``, ``recording``, ``movements_source``, ``label_accuracy``, ``labels`` (source, per-leg
+  movement/frame counts and confidence, and with ground truth frame and movement accuracy and the
+  confusion matrix: :func:`neuromap.task.labels.label_report`), ``pooling`` (ROI, Andpool block),
+  ``priors``, ``per_loop``
 * ``summary.json`` (phase ``train``), ``activity.npz``, ``spikes.csv`` as a run directory, plus
   ``training_traces.npz`` (V, g and spikes of the first and last pass, labels, theta)
 
@@ -80,6 +83,10 @@ def training_record(res, cfg, *, backend: str, recording, truth) -> dict:
         "recording": str(recording),
         "movements_source": "ground truth" if truth is not None else "leg estimator",
         "label_accuracy": res.label_accuracy,
+        "labels": res.label_report,
+        "pooling": {"roi": list(cfg.roi) if isinstance(cfg.roi, tuple) else cfg.roi, "and_block": cfg.and_block,
+                    "body_and_block": cfg.body_and_block, "body_or_block": cfg.body_or_block,
+                    "i10_shape": list(cfg.input_shape)},
         "priors": {"mode": cfg.priors, "means_rad": list(cfg.prior_means), "widths_rad": list(cfg.prior_widths)},
         "per_loop": res.per_loop,
     }

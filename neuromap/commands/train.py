@@ -1,4 +1,8 @@
-"""``neuromap train REC --out MODEL_DIR``: learn the leg associations from a training recording."""
+"""``neuromap train REC --out MODEL_DIR``: learn the leg associations from a training recording.
+
+Exit status: 0 converged; 2 bad input (one ``error:`` line, nothing written); 3 training ran but
+did not converge within --max-loops (one ``error:`` line; nothing written unless
+--allow-unconverged)."""
 from __future__ import annotations
 
 
@@ -17,6 +21,11 @@ def add_parser(sub) -> None:
     p.add_argument("--backend", default="numpy", choices=BACKENDS)
     p.add_argument("--config", default="hexapod_gait", help="model spec: shipped name or TOML path")
     p.add_argument("--max-loops", type=int, default=None, help="cap on passes (default: the model's max_loops)")
+    p.add_argument("--labels", default="estimator", choices=("estimator", "truth"),
+                   help="where the training labels come from: the model's leg estimator (default) or the "
+                        "recording's ground truth file (servo logs or annotations)")
+    p.add_argument("--allow-unconverged", action="store_true",
+                   help="write the model even if training did not converge (the exit status is still 3)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -38,8 +47,33 @@ def run(args) -> int:
 
         res = train_to_dir(args.recording, args.out, roi=args.roi, backend=args.backend, config=args.config,
                            max_loops=args.max_loops, progress=tick, deadline_s=args.deadline,
-                           andpool=args.andpool)
-    status = (f"converged at loop {res.iterations_to_converge}" if res.iterations_to_converge
-              else f"did not converge in {res.loops} loops")
-    print(f"trained on {args.recording}: {status}; wrote {args.out}", file=sys.stderr)
+                           andpool=args.andpool, labels=args.labels,
+                           write_unconverged=args.allow_unconverged)
+    from neuromap.task.training import UNCONVERGED_EXIT
+
+    print(label_lines(res.label_report), file=sys.stderr)
+    if res.iterations_to_converge is None:
+        last = res.per_loop[-1] if res.per_loop else {}
+        why = (f"last pass: {last.get('hits')}/{last.get('movements')} movements hit, "
+               f"{last.get('false_spikes')} false spikes")
+        kept = f"wrote {args.out} anyway (--allow-unconverged)" if args.allow_unconverged else \
+            f"nothing written to {args.out}; --allow-unconverged keeps the weights"
+        print(f"error: training did not converge in {res.loops} loops ({why}); {kept}. Check the labels above "
+              f"(--labels truth tells a labelling failure from a learning one)", file=sys.stderr)
+        return UNCONVERGED_EXIT
+    print(f"trained on {args.recording}: converged at loop {res.iterations_to_converge}; wrote {args.out}",
+          file=sys.stderr)
     return 0
+
+
+def label_lines(rep: dict) -> str:
+    """The label report as a few human lines (per leg: movements, frames, confidence)."""
+    legs = ", ".join(f"{d['leg']}: {d['movements']} mv/{d['frames']} fr"
+                     + ("" if d.get("confidence") is None else f"/{d['confidence']:.2f}")
+                     for d in rep.get("per_leg", []))
+    out = f"labels ({rep.get('source')}) per leg (movements/frames/confidence): {legs}"
+    if rep.get("movement_accuracy") is not None:
+        out += (f"\nagainst the ground truth: {rep['movements_right']}/{rep['movements']} movements and "
+                f"{rep['frame_accuracy']:.1%} of labelled lit frames right "
+                f"(training.json 'labels' has the confusion matrix)")
+    return out

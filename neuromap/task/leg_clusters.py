@@ -17,12 +17,13 @@ Method (I10 frames :math:`I_{10}[t]`, cells (x, y) = (column, row)):
    ``jump_cells`` (3 cells: a foot moves <= ~1 cell per 40 ms frame) and no more than
    ``track_gap_s`` (0.5 s) passes without a lit frame; a jump or a long gap starts a new track.
    A track is the foot of one leg moving continuously; no pause between legs is needed, only that
-   two legs' foot paths do not touch (:mod:`neuromap.events.synth.robot` keeps them at least 1.5
-   foot diameters apart).
+   the end of one leg's foot path and the start of the next lie more than ``jump_cells`` apart
+   (the random robots of :mod:`neuromap.events.synth.robot` keep the foot paths of any two legs
+   at least one foot diameter apart).
 3. **Legs in space.** The tracks' mean positions are clustered into six groups (Ward linkage,
    each track counted once, tracks of a single frame left out): the tracks of one leg repeat at
    the same place loop after loop, those of different legs lie apart. Single-frame tracks get the
-   group of the nearest track mean within ``jump_cells``, else no label.
+   group of the nearest frame of a longer track within ``jump_cells``, else no label.
 4. **Movements by change of leg.** Consecutive tracks of the same group form one movement; a
    movement ends where the group changes, whatever the time between them. A track of at most
    ``stray_frames`` (2) frames between two tracks of the same other group is a stray and loses
@@ -38,8 +39,11 @@ Method (I10 frames :math:`I_{10}[t]`, cells (x, y) = (column, row)):
 
 Bad input (:class:`~neuromap.errors.UserError`, exit 2): no lit frame; more than
 ``max_multi_blob`` (25 %) of lit frames showing two separate blobs (legs moving together);
-fewer than six groups of tracks, or two groups whose means lie closer than ``same_leg_cells``
-(a leg split in two because another never moved: fewer than one movement per leg).
+fewer than six tracks of two or more frames; two groups whose means lie closer than
+``same_leg_cells`` (2.5 cells), or a group whose movements last less than ``min_duration_ratio``
+(0.6) of the longest group's (median durations): a leg split in two because another never moved,
+i.e. fewer than one movement per leg. All legs of one robot share one cycle, so a real leg's
+movements last as long as the others'.
 
 Confidence (reported in ``training.json``): per movement, the fraction of its lit cells lying
 nearer its own group's mean position than any other group's; per leg, the mean of that; the heading's
@@ -133,7 +137,8 @@ def tracks(pos: np.ndarray, jump_cells: float, max_gap: int) -> list[np.ndarray]
 
 
 def estimate(i10: np.ndarray, dt: float, *, jump_cells: float = 3.0, track_gap_s: float = 0.5,
-             stray_frames: int = 2, max_multi_blob: float = 0.25, same_leg_cells: float = 2.5) -> ClusterEstimate:
+             stray_frames: int = 2, max_multi_blob: float = 0.25, same_leg_cells: float = 2.5,
+             min_duration_ratio: float = 0.6) -> ClusterEstimate:
     """Leg label of every frame of a one-leg-at-a-time training recording (module doc)."""
     from scipy.cluster.hierarchy import fcluster, linkage
 
@@ -164,11 +169,13 @@ def estimate(i10: np.ndarray, dt: float, *, jump_cells: float = 3.0, track_gap_s
                         f"least once, one at a time")
     tgroup = np.full(len(trk), -1)
     tgroup[big] = group
+    fr_big = np.concatenate([trk[k] for k in big])
+    fr_group = np.concatenate([np.full(len(trk[k]), g) for k, g in zip(big, group)])
     for k, f in enumerate(trk):
         if len(f) < 2:
-            d = np.hypot(*(means - pos[f[0]]).T)
+            d = np.hypot(*(pos[fr_big] - pos[f[0]]).T)
             j = int(np.argmin(d))
-            tgroup[k] = group[j] if d[j] <= jump_cells else -1
+            tgroup[k] = fr_group[j] if d[j] <= jump_cells else -1
     # step 4: strays, then movements by change of group
     for k in range(1, len(trk) - 1):
         if len(trk[k]) <= stray_frames and tgroup[k - 1] == tgroup[k + 1] != tgroup[k]:
@@ -181,6 +188,14 @@ def estimate(i10: np.ndarray, dt: float, *, jump_cells: float = 3.0, track_gap_s
             runs[-1][1].append(k)
         else:
             runs.append([tgroup[k], [k]])
+    dur = {g: [] for g in range(N_LEGS)}
+    for g, ks in runs:
+        dur[g].append(int(trk[ks[-1]][-1] - trk[ks[0]][0] + 1))
+    med = np.array([np.median(dur[g]) if dur[g] else 0.0 for g in range(N_LEGS)])
+    if med.min() < min_duration_ratio * med.max():
+        raise UserError(f"fewer than six legs moved in the training recording (one of the six places found moves "
+                        f"for {med.min() * dt:.2f} s at a time, the others up to {med.max() * dt:.2f} s: one leg's "
+                        f"movement split in two): record every leg moving at least once, one at a time")
     # step 5: heading from the first vs second half of each movement
     dsum, dabs = np.zeros(2), 0.0
     for g, ks in runs:

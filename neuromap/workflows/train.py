@@ -10,7 +10,7 @@ from typing import Callable
 
 def train_to_dir(recording, out_dir, *, roi=None, backend: str = "numpy", config="hexapod_gait",
                  max_loops: int | None = None, progress: Callable | None = None, deadline_s: float | None = None,
-                 andpool: str | None = None):
+                 andpool: str | None = None, labels: str = "estimator", write_unconverged: bool = True):
     """Train on ``recording`` with the ``backend`` SNN and write the model directory ``out_dir``.
 
     ``progress(score)`` is called after every pass (a :class:`~neuromap.task.metrics.GaitScore`);
@@ -20,15 +20,18 @@ def train_to_dir(recording, out_dir, *, roi=None, backend: str = "numpy", config
     ``andpool`` (Lava backends): ``logic`` (default) or ``neurons`` trains in one Lava network from
     the events (Andpool and learning inside it, :mod:`neuromap.snn.lava_pipeline`); the learning
     counters in ``summary.json`` are then the Lava run's. ``host`` pools with numpy first.
+    ``labels``: ``estimator`` or ``truth`` (:mod:`neuromap.task.labels`). With
+    ``write_unconverged=False`` a training that did not converge writes nothing (``neuromap train``
+    without ``--allow-unconverged``); the result says so (``iterations_to_converge`` None).
     """
     from neuromap.lava_net.runner import command_deadline
 
     with command_deadline(deadline_s):
         return _train(recording, out_dir, roi=roi, backend=backend, config=config, max_loops=max_loops,
-                      progress=progress, andpool=andpool)
+                      progress=progress, andpool=andpool, labels=labels, write_unconverged=write_unconverged)
 
 
-def _train(recording, out_dir, *, roi, backend, config, max_loops, progress, andpool):
+def _train(recording, out_dir, *, roi, backend, config, max_loops, progress, andpool, labels, write_unconverged):
     from neuromap.atomic import OutputDir
     from neuromap.config import load_model
     from neuromap.errors import UserError
@@ -50,10 +53,10 @@ def _train(recording, out_dir, *, roi, backend, config, max_loops, progress, and
         backend_for(backend, None, None, cfg, andpool)  # raises if --andpool logic|neurons without Lava
     truth = load_truth(recording)
     pre = preprocess_path(recording, cfg, roi_from_arg(roi, recording, cfg.and_block))
-    cfg = cfg.replace(roi=pre.roi)
+    cfg = cfg.replace(roi=pre.roi, **pre.pooling)
     be, form = backend_for(backend, recording, pre, cfg, andpool)
     res = train(pre, cfg, be, movements=None if truth is None else truth.movements,
-                max_loops=max_loops or cfg.max_loops, progress=progress)
+                max_loops=max_loops or cfg.max_loops, progress=progress, labels_source=labels)
     cfg = cfg.replace(prior_means=tuple(float(v) for v in res.priors.means),
                       prior_widths=tuple(float(v) for v in res.priors.widths), prior_rotation=0.0)
     training = training_record(res, cfg, backend=backend, recording=recording, truth=truth)
@@ -65,6 +68,8 @@ def _train(recording, out_dir, *, roi, backend, config, max_loops, progress, and
         summary.update(weight_updates=n, synapse_updates=n * cfg.n_inputs, weight_updates_host=res.weight_updates,
                        weight_updates_counted_by=("lava: Alg1Dense's update counter" if backend == "lava" else
                                                   "lava: LabelLIF's back-propagating spikes to LearningDense"))
+    if res.iterations_to_converge is None and not write_unconverged:
+        return res
     with OutputDir(out_dir) as out:
         write_model_dir(out, res, cfg, pre, training=training, summary=summary)
     return res

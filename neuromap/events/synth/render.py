@@ -171,7 +171,7 @@ class RoundRect:
 
 @dataclass(frozen=True)
 class Ellipse:
-    """Ellipse of half axes (hl along ``angle``, hw across); signed distance approximated by
+    r"""Ellipse of half axes (hl along ``angle``, hw across); signed distance approximated by
     :math:`d \approx (k_0 - 1)\,k_0/k_1` with :math:`k_0 = |p/r|`, :math:`k_1 = |p/r^2|` (exact on
     the axes, within a few % of a pixel elsewhere for the aspect ratios used: enough for 1-px
     anti-aliasing)."""

@@ -141,7 +141,7 @@ _GEOM_KEYS = {  # robot-file key -> (section, HexapodGeometry field, low, high)
     "rest_angles_deg": ("hips", "rest_angles", 5.0, 175.0),
     "coxa_length": ("legs", "coxa_length", 0.0, 2000.0), "coxa_width": ("legs", "coxa_width", 0.5, 500.0),
     "femur_length": ("legs", "femur_length", 1.0, 4000.0), "femur_width": ("legs", "femur_width", 0.5, 500.0),
-    "foot_radius": ("legs", "foot_radius", 0.5, 500.0), "knee_bend_deg": ("legs", "knee_bend", -60.0, 60.0),
+    "foot_radius": ("legs", "foot_radius", 0.5, 500.0), "knee_bend_rad": ("legs", "knee_bend", -1.0, 1.0),
     "hip_swing_rad": ("legs", "hip_swing", 0.05, 0.8), "lift_rad": ("legs", "lift", 0.0, 1.4),
     "sway_px": ("motion", "sway_px", 0.0, 100.0), "vibration_px": ("motion", "vibration_px", 0.0, 50.0),
     "vibration_hz": ("motion", "vibration_hz", 0.0, 100.0),
@@ -153,7 +153,7 @@ def robot_from_dict(d: dict, where: str = "robot") -> Robot:
     allowed = {"name": None, "body": {"shape", "length", "width", "corner"},
                "hips": {"forward", "lateral", "rest_angles_deg"},
                "legs": {"coxa_length", "coxa_width", "femur_length", "femur_width", "foot_radius",
-                        "knee_bend_deg", "hip_swing_rad", "lift_rad"},
+                        "knee_bend_rad", "hip_swing_rad", "lift_rad"},
                "motion": {"sway_px", "vibration_px", "vibration_hz", "cycle_s", "pause_s", "leg_order"},
                "appearance": {"tone", "contrast", "floor", "texture", "uneven_lighting", "light_gain",
                               "reflectance"},
@@ -184,8 +184,6 @@ def robot_from_dict(d: dict, where: str = "robot") -> Robot:
             if not isinstance(v, list) or len(v) != 3:
                 raise UserError(f"{w}: {key} must be 3 numbers (front, middle, rear)")
             gk[fld] = tuple(_num({key: a}, key, w, lo, hi) for a in v)
-        elif key == "knee_bend_deg":
-            gk[fld] = math.radians(_num(d[sec], key, w, lo, hi))
         else:
             gk[fld] = _num(d[sec], key, w, lo, hi)
     ap = d.get("appearance", {})
@@ -281,7 +279,7 @@ def robot_to_toml_dict(rob: Robot) -> dict:
                   "rest_angles_deg": list(g.rest_angles)},
          "legs": {"coxa_length": g.coxa_length, "coxa_width": g.coxa_width, "femur_length": g.femur_length,
                   "femur_width": g.femur_width, "foot_radius": g.foot_radius,
-                  "knee_bend_deg": math.degrees(g.knee_bend), "hip_swing_rad": g.hip_swing, "lift_rad": g.lift},
+                  "knee_bend_rad": g.knee_bend, "hip_swing_rad": g.hip_swing, "lift_rad": g.lift},
          "motion": {"sway_px": g.sway_px, "vibration_px": g.vibration_px, "vibration_hz": g.vibration_hz,
                     "cycle_s": rob.cycle_s, "pause_s": rob.pause_s, "leg_order": list(rob.leg_order)},
          "appearance": {"floor": rob.floor, "texture": rob.texture, "uneven_lighting": rob.uneven_lighting,

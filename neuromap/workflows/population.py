@@ -1,0 +1,122 @@
+"""Imitation on a population of random robots (issue 10): for each seed, draw a robot
+(:func:`neuromap.events.synth.robot.draw_robot`), render its training video (one leg at a time in
+its own order, ``train_loops`` loops), train from zero with the default pipeline (auto ROI and
+pooling, the model's leg estimator, estimator labels), re-cut the training video into tripod,
+wave and ripple the paper's way (:func:`neuromap.events.synth.edit.recut`), let the trained SNN
+imitate them and score every output spike (:func:`neuromap.task.metrics.score`).
+
+One row per robot (:func:`run_robot`): the robot's main parameters, label accuracy (frames and
+movements, against the ground truth), loops to converge, hits / false spikes per gait, timing,
+and ``failure``: the first thing that went wrong, in words (a refused recording, labels below
+target, no convergence, a gait below target). :func:`summarise` gives the population's
+fractions against the targets of issue 10. Nothing is written here; the benchmark
+(``benchmarks/test_bench_population.py``) writes the CSV and the plot.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+#: Targets of issue 10 (per robot), checked on >= 95 % of robots.
+TARGETS = {"label_movement_accuracy": 0.98, "loops": 10, "hit_rate": 0.98, "false_rate": 0.02,
+           "robot_fraction": 0.95}
+GAITS = ("tripod", "wave", "ripple")
+
+
+def run_robot(seed: int, *, train_loops: int = 1, config="hexapod_gait", population=None) -> dict:
+    """Draw, render, train, imitate and score one robot; never raises for a robot's failure."""
+    from neuromap.config import load_model
+    from neuromap.errors import UserError
+    from neuromap.events.synth.edit import recut
+    from neuromap.events.synth.robot import draw_robot, render_robot
+    from neuromap.preprocess import preprocess
+    from neuromap.snn import get_backend
+    from neuromap.task.metrics import score
+    from neuromap.task.training import train
+
+    t0 = time.perf_counter()
+    rob = draw_robot(seed, population)
+    g = rob.geometry
+    row = {"seed": seed, "sensor": f"{rob.sensor[0]}x{rob.sensor[1]}", "shape": g.body_shape,
+           "tone": rob.draw.get("tone"), "scale": round(rob.draw.get("scale", 1.0), 3),
+           "extent_px": round(rob.extent_px(), 1), "cycle_s": rob.cycle_s, "pause_s": rob.pause_s,
+           "leg_order": rob.train_gait, "noise_hz": round(rob.noise_hz, 3),
+           "rotation_deg": rob.rotation_deg, "centre": f"{rob.centre[0]:.0f},{rob.centre[1]:.0f}",
+           "failure": ""}
+    try:
+        rec, truth = render_robot(rob, "train", train_loops, seed)
+        row["events"] = len(rec)
+        t1 = time.perf_counter()
+        cfg = load_model(config)
+        pre = preprocess(rec, cfg, "auto")
+        cfg = cfg.replace(roi=pre.roi, **pre.pooling)
+        row.update(and_block=cfg.and_block, roi=",".join(str(v) for v in pre.roi))
+        be = get_backend("numpy")
+        res = train(pre, cfg, be, movements=truth.movements)
+        t2 = time.perf_counter()
+        rep = res.label_report
+        row.update(label_frame_accuracy=rep.get("frame_accuracy"), label_movement_accuracy=rep.get("movement_accuracy"),
+                   loops_to_converge=res.iterations_to_converge, loops_run=res.loops)
+        for gait in GAITS:
+            r2, t2r = recut(rec, truth, gait, 1)
+            p2 = preprocess(r2, cfg, pre.roi)
+            run = be.run(p2.flat, res.w, cfg)
+            sc = score(run.spikes, t2r.movements, cfg.dt)
+            row.update({f"{gait}_hits": sc.hits, f"{gait}_movements": sc.movements,
+                        f"{gait}_false": sc.false_spikes, f"{gait}_spikes": sc.spikes,
+                        f"{gait}_hit_rate": sc.hit_rate, f"{gait}_false_rate": sc.false_rate})
+        row["render_s"] = round(t1 - t0, 2)
+        row["train_s"] = round(t2 - t1, 2)
+    except UserError as exc:
+        row["failure"] = f"refused: {exc}"
+    row["wall_s"] = round(time.perf_counter() - t0, 2)
+    if not row["failure"]:
+        row["failure"] = failure_reason(row)
+    return row
+
+
+def failure_reason(row: dict) -> str:
+    """The targets a robot misses, in words ('' when it meets all)."""
+    out = []
+    acc = row.get("label_movement_accuracy")
+    if acc is None or acc < TARGETS["label_movement_accuracy"]:
+        out.append(f"labels: {0 if acc is None else acc:.0%} of movements right")
+    lp = row.get("loops_to_converge")
+    if lp is None or (isinstance(lp, float) and np.isnan(lp)):
+        out.append(f"not converged in {row.get('loops_run')} loops")
+    elif lp > TARGETS["loops"]:
+        out.append(f"converged at loop {lp}")
+    for g in GAITS:
+        h, f = row.get(f"{g}_hit_rate"), row.get(f"{g}_false_rate")
+        if h is None:
+            continue
+        if h < TARGETS["hit_rate"] or f > TARGETS["false_rate"]:
+            out.append(f"{g}: {row[f'{g}_hits']}/{row[f'{g}_movements']} hit, {row[f'{g}_false']} false")
+    return "; ".join(out)
+
+
+def meets(row: dict, what: str) -> bool:
+    """Whether ``row`` meets the target ``what``: labels, loops, or a gait name."""
+    if row.get("failure", "").startswith("refused"):
+        return False
+    if what == "labels":
+        a = row.get("label_movement_accuracy")
+        return a is not None and a >= TARGETS["label_movement_accuracy"]
+    if what == "loops":
+        lp = row.get("loops_to_converge")
+        return lp is not None and not (isinstance(lp, float) and np.isnan(lp)) and lp <= TARGETS["loops"]
+    h, f = row.get(f"{what}_hit_rate"), row.get(f"{what}_false_rate")
+    return h is not None and h >= TARGETS["hit_rate"] and f <= TARGETS["false_rate"]
+
+
+def summarise(rows: list[dict]) -> dict:
+    """Fractions of robots meeting each target, and whether the population meets issue 10's bar."""
+    n = len(rows)
+    out = {"robots": n, "refused": sum(1 for r in rows if r.get("failure", "").startswith("refused"))}
+    for what in ("labels", "loops") + GAITS:
+        frac = sum(meets(r, what) for r in rows) / n if n else float("nan")
+        out[f"{what}_fraction"] = frac
+        out[f"{what}_holds"] = bool(frac >= TARGETS["robot_fraction"])
+    out["all_targets_fraction"] = sum(all(meets(r, w) for w in ("labels", "loops") + GAITS) for r in rows) / n if n else float("nan")
+    return out
