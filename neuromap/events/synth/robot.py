@@ -413,7 +413,7 @@ def draw_robot(seed: int, population: Population | None = None) -> Robot:
         sensor = SENSORS[str(rng.choice(pop.choices["sensor"]))]
         frac = u("extent_fraction")
         scale = frac * min(sensor) / (2.0 * swept_reach(geom))
-        geom = _scaled(geom, scale)
+        geom = scaled(geom, scale)
         tone = str(rng.choice(pop.choices["tone"]))
         floor = u("floor")
         refl = reflectances(tone, u("contrast"), floor)
@@ -439,7 +439,8 @@ def draw_robot(seed: int, population: Population | None = None) -> Robot:
     raise UserError(f"could not draw a robot meeting the population's constraints in {pop.max_attempts} attempts")
 
 
-def _scaled(geom: HexapodGeometry, s: float) -> HexapodGeometry:
+def scaled(geom: HexapodGeometry, s: float) -> HexapodGeometry:
+    """``geom`` with every length (body, hips, legs, sway) multiplied by ``s``."""
     L = ("body_length", "body_width", "body_corner", "coxa_length", "coxa_width", "femur_length",
          "femur_width", "foot_radius", "sway_px", "vibration_px")
     kw = {k: getattr(geom, k) * s for k in L}
