@@ -55,12 +55,15 @@ def test_labels_from_the_ground_truth(small_train, tmp_path):
 
 
 def test_unconverged_training_fails_with_exit_3_and_keeps_nothing_unless_asked(small_train, tmp_path):
+    from neuromap.data import data_file
+    weak = tmp_path / "weak.toml"        # learning far too slow to fire any neuron in two passes
+    weak.write_text(data_file("models", "hexapod_gait").read_text().replace("omega = 1.5 ", "omega = 0.001 "))
     out = tmp_path / "m"
-    res = run_cli("train", small_train, "--out", out, "--roi", "auto", "--quiet", "--max-loops", "1")
-    assert res.returncode == 3 and "error: training did not converge in 1 loops" in res.stderr, res.stderr
+    args = ("train", small_train, "--out", out, "--roi", "auto", "--quiet", "--max-loops", "2", "--config", weak)
+    res = run_cli(*args)
+    assert res.returncode == 3 and "error: training did not converge in 2 loops" in res.stderr, res.stderr
     assert not out.exists()
-    res = run_cli("train", small_train, "--out", out, "--roi", "auto", "--quiet", "--max-loops", "1",
-                  "--allow-unconverged")
+    res = run_cli(*args, "--allow-unconverged")
     assert res.returncode == 3 and (out / "weights.npz").is_file()
     assert json.loads((out / "training.json").read_text())["converged"] is False
 

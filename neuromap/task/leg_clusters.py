@@ -38,7 +38,9 @@ Method (I10 frames :math:`I_{10}[t]`, cells (x, y) = (column, row)):
    assumes an unmirrored camera looking down on the robot (a mirrored image swaps left and right).
 
 Bad input (:class:`~neuromap.errors.UserError`, exit 2): no lit frame; more than
-``max_multi_blob`` (25 %) of lit frames showing two separate blobs (legs moving together);
+``max_multi_blob`` (25 %) of lit frames showing two separate blobs, or two groups active at the
+same time (each group's frames joined across gaps up to ``track_gap_s``) for more than
+``max_overlap`` (30 %) of the shorter one's (legs moving together);
 fewer than six tracks of two or more frames; two groups whose means lie closer than
 ``same_leg_cells`` (2.5 cells), or a group whose movements last less than ``min_duration_ratio``
 (0.6) of the longest group's (median durations): a leg split in two because another never moved,
@@ -138,7 +140,7 @@ def tracks(pos: np.ndarray, jump_cells: float, max_gap: int) -> list[np.ndarray]
 
 def estimate(i10: np.ndarray, dt: float, *, jump_cells: float = 3.0, track_gap_s: float = 0.5,
              stray_frames: int = 2, max_multi_blob: float = 0.25, same_leg_cells: float = 2.5,
-             min_duration_ratio: float = 0.6) -> ClusterEstimate:
+             min_duration_ratio: float = 0.6, max_overlap: float = 0.3) -> ClusterEstimate:
     """Leg label of every frame of a one-leg-at-a-time training recording (module doc)."""
     from scipy.cluster.hierarchy import fcluster, linkage
 
@@ -176,6 +178,7 @@ def estimate(i10: np.ndarray, dt: float, *, jump_cells: float = 3.0, track_gap_s
             d = np.hypot(*(pos[fr_big] - pos[f[0]]).T)
             j = int(np.argmin(d))
             tgroup[k] = fr_group[j] if d[j] <= jump_cells else -1
+    _check_one_at_a_time(trk, tgroup, T, max(int(round(track_gap_s / dt)), 1), max_overlap)
     # step 4: strays, then movements by change of group
     for k in range(1, len(trk) - 1):
         if len(trk[k]) <= stray_frames and tgroup[k - 1] == tgroup[k + 1] != tgroup[k]:
@@ -240,3 +243,26 @@ def estimate(i10: np.ndarray, dt: float, *, jump_cells: float = 3.0, track_gap_s
     return ClusterEstimate(labels=labels, theta=theta, centres=cen, heading=h,
                            heading_consistency=nh / dabs if dabs else 0.0, movements=movements,
                            multi_blob_fraction=multi_frac)
+
+
+def _check_one_at_a_time(trk, tgroup, T: int, gap: int, max_overlap: float) -> None:
+    """Refuse a recording in which two places move at the same time (module doc)."""
+    cover = np.zeros((N_LEGS, T), dtype=bool)
+    for g in range(N_LEGS):
+        sel = [trk[k] for k in range(len(trk)) if tgroup[k] == g]
+        if not sel:
+            continue
+        fr = np.sort(np.concatenate(sel))
+        cover[g, fr] = True
+        for a, b in zip(fr[:-1], fr[1:]):
+            if b - a <= gap:
+                cover[g, a:b] = True
+    n = cover.sum(axis=1)
+    for i in range(N_LEGS):
+        for j in range(i + 1, N_LEGS):
+            both = int((cover[i] & cover[j]).sum())
+            if min(n[i], n[j]) and both / min(n[i], n[j]) > max_overlap:
+                raise UserError(f"two of the six places found move at the same time for {both / min(n[i], n[j]):.0%} "
+                                f"of their movements: the training recording must move one leg at a time (two legs "
+                                f"always moving together cannot be told apart); record a training video with one "
+                                f"leg moving at a time")
