@@ -12,8 +12,9 @@ from hypothesis import strategies as st
 from neuromap.errors import UserError
 from neuromap.events.synth import synthesize
 from neuromap.events.synth.hexapod import HexapodGeometry
-from neuromap.events.synth.robot import (SENSORS, Robot, draw_robot, foot_clearance, load_population, load_robot,
-                                         render_robot, robot_from_dict, robot_to_toml_dict, swept_reach)
+from neuromap.events.synth.population import draw_robot, load_population
+from neuromap.events.synth.robot import (SENSORS, Robot, foot_clearance, load_robot, render_robot, robot_from_dict,
+                                         robot_to_toml_dict, swept_reach)
 from neuromap.frames.roi import pooling_for_extent
 
 

@@ -7,7 +7,8 @@ import sys
 
 import pytest
 
-from neuromap.events.synth.robot import Robot, load_robot, render_robot, scaled
+from neuromap.events.synth.population import scaled
+from neuromap.events.synth.robot import Robot, load_robot, render_robot
 from neuromap.events.synth import save
 
 SMALL = Robot(name="small", geometry=scaled(load_robot("default").geometry, 0.4), sensor=(346, 260), noise_hz=0.2)

@@ -63,7 +63,8 @@ def _robot(args):
     """The robot of ``--robot`` (default robot without it) with explicitly given options applied."""
     from dataclasses import replace
 
-    from neuromap.events.synth.robot import Robot, draw_robot, load_robot
+    from neuromap.events.synth.population import draw_robot
+    from neuromap.events.synth.robot import Robot, load_robot
 
     if args.robot is None:
         rob = Robot()

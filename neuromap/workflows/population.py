@@ -1,5 +1,5 @@
 """Imitation on a population of random robots (issue 10): for each seed, draw a robot
-(:func:`neuromap.events.synth.robot.draw_robot`), render its training video (one leg at a time in
+(:func:`neuromap.events.synth.population.draw_robot`), render its training video (one leg at a time in
 its own order, ``train_loops`` loops), train from zero with the default pipeline (auto ROI and
 pooling, the model's leg estimator, estimator labels), re-cut the training video into tripod,
 wave and ripple the paper's way (:func:`neuromap.events.synth.edit.recut`), let the trained SNN
@@ -29,7 +29,8 @@ def run_robot(seed: int, *, train_loops: int = 1, config="hexapod_gait", populat
     from neuromap.config import load_model
     from neuromap.errors import UserError
     from neuromap.events.synth.edit import recut
-    from neuromap.events.synth.robot import draw_robot, render_robot
+    from neuromap.events.synth.population import draw_robot
+    from neuromap.events.synth.robot import render_robot
     from neuromap.preprocess import preprocess
     from neuromap.snn import get_backend
     from neuromap.task.metrics import score
