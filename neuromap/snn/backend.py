@@ -154,6 +154,8 @@ def get_backend(name: str) -> Backend:
     if name not in REGISTRY:
         raise UserError(f"unknown backend {name!r} (choose from {', '.join(BACKENDS)})")
     spec = REGISTRY[name]
+    if name.startswith("lava") and not lava_installed():
+        raise UserError(lava_missing_message(name))
     try:
         module = importlib.import_module(spec.module)
     except ModuleNotFoundError as exc:
@@ -161,3 +163,34 @@ def get_backend(name: str) -> Backend:
             raise UserError(f"backend {name!r} is not built yet in this version of neuromap") from None
         raise UserError(f"backend {name!r} needs the package {exc.name!r}, which is not installed") from None
     return ModuleBackend(spec, module)
+
+
+#: what installs lava-nc 0.10.0 where its metadata refuses (Python 3.11+): its own requirements
+#: first, then lava-nc itself without its Python pin (neuromap._compat patches the one 3.11 fix)
+LAVA_ON_NEW_PYTHON = ("pip install 'networkx<=2.8.7' 'asteval>=0.9.31,<0.10' 'scikit-learn>=1.5,<2' "
+                      "&& pip install --no-deps --ignore-requires-python lava-nc==0.10.0")
+
+
+def lava_installed() -> bool:
+    """Whether lava-nc can be imported (checked before a Lava backend is used: Lava is imported
+    lazily, so a missing Lava would otherwise surface as a traceback mid-run)."""
+    import importlib.util
+
+    try:
+        return importlib.util.find_spec("lava") is not None and importlib.util.find_spec("lava.magma") is not None
+    except (ImportError, ValueError):
+        return False
+
+
+def lava_missing_message(backend: str, version=None) -> str:
+    """One line saying exactly how to get the Lava backends on this Python (``version``: a
+    ``sys.version_info``-like tuple, default this interpreter's)."""
+    import sys
+
+    version = tuple(version or sys.version_info)
+    v = f"{version[0]}.{version[1]}"
+    if version[:2] >= (3, 11):
+        return (f"backend {backend!r} needs lava-nc 0.10.0, which declares Python < 3.11 and so was not installed "
+                f"with neuromap on Python {v}; install it with: {LAVA_ON_NEW_PYTHON} (neuromap patches its one "
+                f"Python 3.11 incompatibility), or use Python 3.10; the numpy and brian2 backends work without it")
+    return f"backend {backend!r} needs lava-nc 0.10.0, which is not installed; install it with: pip install lava-nc==0.10.0"
