@@ -238,9 +238,15 @@ def auto_window(activity, sensor_size, cfg: ModelConfig) -> tuple[tuple, dict]:
 
 
 def preprocess_path(path, cfg: ModelConfig, roi=None, *, chunk_events: int = 1_000_000,
-                    progress=None) -> Preprocessed:
+                    progress=None, roi_flag: str | None = None) -> Preprocessed:
     """:func:`preprocess` straight from a file, in chunks: memory stays bounded by a chunk of events
-    and a block of frames whatever the recording's size ('auto' ROI costs one extra pass)."""
+    and a block of frames whatever the recording's size.
+
+    The recording is opened once: its header gives the sensor size, one streaming pass the frames.
+    An 'auto' ROI costs one more streaming pass before it (the activity map of the whole recording:
+    the ROI must be known before the frames are cropped, and holding uncropped frames or the events
+    instead would make memory grow with the recording). ``roi_flag`` (e.g. ``"--roi"``) names where an
+    explicit ``roi`` came from: it is checked against the sensor with that name in the message."""
     from neuromap.events.io import open_stream
 
     roi = cfg.roi if roi is None else roi
@@ -256,6 +262,10 @@ def preprocess_path(path, cfg: ModelConfig, roi=None, *, chunk_events: int = 1_0
             roi, pooling = auto_window(acc.map, st.sensor_size, cfg)
         cfg = cfg.replace(**pooling)
     with open_stream(path, chunk_events) as st:
+        if roi_flag is not None and roi is not None:
+            from neuromap.frames.roi import check_roi
+
+            roi = check_roi(roi, st.sensor_size, cfg.and_block, source=roi_flag)
         try:
             pre = preprocess_chunks(st, st.sensor_size, cfg, roi, duration_us=st.duration_us, progress=progress,
                                     source=str(path))
@@ -267,8 +277,9 @@ def preprocess_path(path, cfg: ModelConfig, roi=None, *, chunk_events: int = 1_0
     return pre
 
 
-def input_frames(rec, cfg: ModelConfig, roi=None) -> tuple[np.ndarray, Preprocessed]:
+def input_frames(rec, cfg: ModelConfig, roi=None, *, roi_flag: str | None = None) -> tuple[np.ndarray, Preprocessed]:
     """(T, N) bool SNN input frames of ``rec`` (a :class:`Recording` or a path) and the full
     :class:`Preprocessed`."""
-    pre = preprocess(rec, cfg, roi) if isinstance(rec, Recording) else preprocess_path(rec, cfg, roi)
+    pre = preprocess(rec, cfg, roi) if isinstance(rec, Recording) else preprocess_path(rec, cfg, roi,
+                                                                                       roi_flag=roi_flag)
     return pre.flat, pre

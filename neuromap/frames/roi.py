@@ -69,8 +69,8 @@ def _sensor(sensor_size) -> tuple[int, int]:
 def check_roi(roi, sensor_size, block: int | None = None, *, source: str = "region of interest") -> tuple[int, int, int, int]:
     """``(x, y, w, h)`` as ints if it is a valid region of the sensor, else :class:`UserError`.
 
-    Valid: four integers, w, h > 0, inside ``sensor_size = (width, height)``, and w, h multiples
-    of ``block`` when given.
+    Valid: four integers, w, h > 0, inside ``sensor_size = (width, height)`` (not checked when
+    ``sensor_size`` is None), and w, h multiples of ``block`` when given.
     """
     try:
         vals = tuple(roi)
@@ -90,11 +90,12 @@ def check_roi(roi, sensor_size, block: int | None = None, *, source: str = "regi
             raise UserError(f"{source} {list(vals)} must hold integers")
         out.append(iv)
     x, y, w, h = out
-    W, H = _sensor(sensor_size)
     if w <= 0 or h <= 0:
         raise UserError(f"{source} {x},{y},{w},{h}: width and height must be positive")
-    if x < 0 or y < 0 or x + w > W or y + h > H:
-        raise UserError(f"{source} {x},{y},{w},{h} lies outside the {W}x{H} sensor")
+    if sensor_size is not None:
+        W, H = _sensor(sensor_size)
+        if x < 0 or y < 0 or x + w > W or y + h > H:
+            raise UserError(f"{source} {x},{y},{w},{h} lies outside the {W}x{H} sensor")
     if block is not None:
         b = int(block)
         if b < 1:
@@ -175,14 +176,14 @@ def activity_map(data, sensor_size, window_us: int = 40_000) -> np.ndarray:
     return np.count_nonzero(a, axis=0).astype(np.int64)
 
 
-def roi_from_arg(text, recording, block: int = 10):
-    """``--roi`` text for ``recording`` (a path: its sensor size is read from its header) ->
-    'auto', a checked (x, y, w, h), or None when no --roi was given (use the model's)."""
+def roi_from_arg(text, block: int = 10):
+    """``--roi`` text -> 'auto', an (x, y, w, h) with its syntax and block multiple checked, or None
+    when no --roi was given (use the model's). Whether it lies inside the sensor is checked when the
+    recording is opened (:func:`neuromap.preprocess.preprocess_path` with ``roi_flag="--roi"``), so
+    the recording is not opened just to read its sensor size."""
     if text is None:
         return None
-    from neuromap.events.io import probe
-
-    return parse_roi(text, tuple(probe(recording)["sensor_size"]), block)
+    return parse_roi(text, None, block)
 
 
 class ActivityAccumulator:

@@ -117,7 +117,7 @@ def agreement(model_dir, recording) -> dict:
     from neuromap.snn import graph, reference
 
     cfg, w = load_trained(model_dir)
-    frames, _ = input_frames(recording, cfg, roi_from_arg(None, recording, cfg.and_block))
+    frames, _ = input_frames(recording, cfg, roi_from_arg(None, cfg.and_block))
     net, _ = network_from_graph(export_graph(model_dir))
     g = graph.run(frames, net)
     ref = reference.run(frames, w, cfg)

@@ -50,7 +50,8 @@ def _imitate(recording, model_dir, out_dir, *, backend: str, roi, andpool) -> di
             backend_for(backend, None, None, cfg, andpool)  # raises if --andpool logic|neurons without Lava
         n_in = w.shape[1]
     truth = load_truth(recording)
-    pre = preprocess_path(recording, cfg, roi_from_arg(roi, recording, cfg.and_block))
+    pre = preprocess_path(recording, cfg, roi_from_arg(roi, cfg.and_block),
+                          roi_flag="--roi" if roi is not None else None)
     if pre.flat.shape[1] != n_in:
         from neuromap.errors import UserError
 

@@ -52,7 +52,8 @@ def _train(recording, out_dir, *, roi, backend, config, max_loops, progress, and
     if backend not in ("lava", "lava-fixed"):
         backend_for(backend, None, None, cfg, andpool)  # raises if --andpool logic|neurons without Lava
     truth = load_truth(recording)
-    pre = preprocess_path(recording, cfg, roi_from_arg(roi, recording, cfg.and_block))
+    pre = preprocess_path(recording, cfg, roi_from_arg(roi, cfg.and_block),
+                          roi_flag="--roi" if roi is not None else None)
     cfg = cfg.replace(roi=pre.roi, **pre.pooling)
     be, form = backend_for(backend, recording, pre, cfg, andpool)
     res = train(pre, cfg, be, movements=None if truth is None else truth.movements,

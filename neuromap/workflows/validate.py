@@ -66,7 +66,8 @@ def _validate(recording, model_dir, out_dir, *, backends, roi, brian2_target, lo
         cfg, w = load_trained(model_dir)
         n_in = w.shape[1]
     truth = load_truth(recording)
-    frames, pre = input_frames(recording, cfg, roi_from_arg(roi, recording, cfg.and_block))
+    frames, pre = input_frames(recording, cfg, roi_from_arg(roi, cfg.and_block),
+                               roi_flag="--roi" if roi is not None else None)
     if frames.shape[1] != n_in:
         raise UserError(f"region of interest {pre.roi} gives {frames.shape[1]} inputs; the model has {n_in}")
     layers = {}
