@@ -1,5 +1,8 @@
 r"""The model directory and the run directory: their schema, written and read here only.
 
+Over 400 lines on purpose: both directory kinds, their writers and the validating reader stay in one
+module so that the on-disk schema has one home.
+
 A **model directory** (``neuromap train REC --out MODEL_DIR``) holds
 
 * ``weights.npz``  ``w``: float (n_neurons, n_inputs), the trained weights
