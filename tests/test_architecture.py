@@ -85,6 +85,11 @@ GRAPH = {name: sorted({t for m, _, _ in _imports(name) if (t := _target(m)) and 
 
 @pytest.mark.parametrize("name", sorted(set(MODULES) - {"neuromap.__main__"}))  # __main__ runs the CLI
 def test_every_module_imports(name):
+    # Lava sets the 'fork' start method at import and raises if an earlier test already fixed the
+    # context; neuromap imports Lava through import_lava, which allows it (as the CLI does).
+    from neuromap.lava_net.runner import import_lava
+
+    import_lava(preload=False)
     importlib.import_module(name)
 
 
