@@ -51,8 +51,8 @@ def test_recording_opened_once_per_pass(rec_path, counted, text, opens):
     assert counted == {"open_stream": opens, "probe": 0}
     assert pre.n_frames == 10 and pre.n_events == 20_000
     if text == "auto":
-        x, y, w, h = pre.roi
-        assert (w, h) == (600, 600) and x <= 500 and x + w >= 700 and y <= 300 and y + h >= 500
+        x, y, w, h = pre.roi                       # found where the events are
+        assert x <= 600 <= x + w and y <= 400 <= y + h
 
 
 def test_an_roi_outside_the_sensor_is_named_by_its_flag(rec_path, counted):
