@@ -30,7 +30,7 @@ A **run directory** (``neuromap imitate REC --model MODEL_DIR --out RUN_DIR``) h
   bit-packed along x (``np.unpackbits(bits, axis=-1, count=width)``); for display only
   (``neuromap animate``), measured 290 kB for 12 s of video at 0.5 Hz/pixel noise
 
-A run of a network imported from NIR also holds ``network_activity.npz`` (:func:`neuromap.snn.graph.activity`).
+A run of a network imported from NIR also holds ``network_activity.npz`` (:func:`neuromap.energy.network.activity`).
 
 A training directory is a run directory of phase ``train`` whose ``activity.npz`` covers one pass
 (``frames_per_loop``) while ``n_frames`` and ``spikes.csv`` span all ``loops`` passes.
@@ -53,9 +53,9 @@ from neuromap.errors import UserError
 #: Files without which a directory has no activity counters.
 COUNTER_FILES = ("summary.json", "activity.npz")
 ACTIVITY_ARRAYS = ("events_per_frame", "i0_lit_per_frame", "i10_lit_per_frame")
-#: A test run of a network imported from NIR: its own per-frame work (neuromap.snn.graph.activity).
+#: A test run of a network imported from NIR: its own per-frame work (neuromap.energy.network.activity).
 NETWORK_ACTIVITY_FILE = "network_activity.npz"
-NETWORK_ACTIVITY_ARRAYS = ("synaptic_ops", "neuron_updates_active", "spikes", "neurons")
+NETWORK_ACTIVITY_ARRAYS = ("synaptic_ops", "synaptic_ops_nonzero", "neuron_updates_active", "spikes", "neurons")
 
 
 # ---- writing ---------------------------------------------------------------------------------
@@ -149,7 +149,7 @@ def test_summary(run, cfg, pre, *, backend: str, recording, model_dir, truth, st
 def write_run_dir(out, run, cfg, pre, *, summary: dict, student, network_activity: dict | None = None) -> None:
     """Stage a test run directory's files into ``out`` (an :class:`~neuromap.atomic.OutputDir`);
     the caller adds ``gait.png``. ``network_activity`` (a network imported from NIR:
-    :func:`neuromap.snn.graph.activity`) goes into ``network_activity.npz``."""
+    :func:`neuromap.energy.network.activity`) goes into ``network_activity.npz``."""
     import pandas as pd
 
     from neuromap.atomic import save_npz

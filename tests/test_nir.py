@@ -179,6 +179,12 @@ def test_round_trip_identical_spikes_on_every_backend(exported, trained_model, d
     assert orig == (d / "rt" / "spikes.csv").read_text() and orig.count("\n") > 1
     ts = json.loads((d / "orig" / "summary.json").read_text())["mapping"]["parameters"]
     assert imp["loihi_mapping"]["neurons"]["vth"] == ts["vth"]
+    # costed the same way: every counter and energy equal to the original model's run
+    for r in ("orig", "rt"):
+        assert main(["energy", str(d / r), "--profile", "loihi1", "--out", str(d / f"en_{r}")]) == 0
+    eo, er = (json.loads((d / f"en_{r}" / "energy.json").read_text()) for r in ("orig", "rt"))
+    assert er["counters"]["totals"] == eo["counters"]["totals"]
+    assert (er["total_j"], er["snn_j"], er["andpool_j"]) == (eo["total_j"], eo["snn_j"], eo["andpool_j"])
 
 
 def test_foreign_network_runs_on_every_backend_cross_validated_and_costed(demo_recordings, tmp_path):
@@ -224,7 +230,9 @@ def test_foreign_network_runs_on_every_backend_cross_validated_and_costed(demo_r
     cfg = load_model(tmp_path / "m")
     frames, _ = input_frames(tri, cfg)
     gr = graph.run(frames, net)
-    act = graph.activity(gr, net, frames)
+    from neuromap.energy.network import activity
+
+    act = activity(gr, net, frames)
     assert c.total("synaptic_ops") == int(act["synaptic_ops"].sum()) > 0
     assert c.total("output_spikes") == sum(gr.counts().values())
 

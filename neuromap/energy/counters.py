@@ -34,10 +34,11 @@ Activity model (per 40 ms frame k; N inputs, n neurons, B Andpool blocks of b x 
 * ``output_spikes``       = spikes of the n neurons at step k
 
 A test run of a network imported from NIR (``neuromap import``; ``network_activity.npz``) counts its
-own work instead: ``synaptic_ops`` = the non-zero fan-out of every input and population spike
-(recurrent ones included), ``neuron_updates`` = all its neurons, ``neuron_updates_active`` = those
-that received a synaptic event or fired, ``output_spikes`` = the spikes of every population (each is
-routed on the chip); the Andpool counters are the same as above.
+own work instead, by the same rules (:mod:`neuromap.energy.network`): ``synaptic_ops`` and
+``synaptic_ops_nonzero`` over every projection (input and population spikes, recurrent ones
+included), ``neuron_updates`` = all its neurons, ``neuron_updates_active`` by SANA-FE's rule on the
+network's Loihi scale, ``output_spikes`` = the spikes of every population (each is routed on the
+chip); the Andpool counters are the same as above.
 
 Run-level (not per frame): ``synapse_updates`` (training: each learning step rewrites the labelled
 neuron's N weights, ``summary.json`` ``weight_updates`` x N), ``movements`` (ground-truth leg
@@ -176,11 +177,14 @@ def collect(run_dir: str | Path) -> Counters:
     if r.network_activity is not None:  # a network imported from NIR: its own per-frame work
         na = r.network_activity
         pf["synaptic_ops"] = na["synaptic_ops"]
+        pf["synaptic_ops_nonzero"] = na["synaptic_ops_nonzero"]
         pf["neuron_updates"] = na["neurons"]
         pf["neuron_updates_active"] = na["neuron_updates_active"]
         pf["neuron_updates_inactive"] = na["neurons"] - na["neuron_updates_active"]
         pf["output_spikes"] = na["spikes"]
-        meta["active_updates"] = "network_activity.npz: neurons that received a synaptic event or fired"
+        meta["active_updates"] = ("network_activity.npz (neuromap.energy.network): a synaptic event, v != 0 on "
+                                  "the chip entering the step, or a spike")
+        meta.pop("synaptic_ops_nonzero", None)
     rl = {"weight_updates": r.weight_updates, "synapse_updates": r.synapse_updates}
     return Counters(run_dir=r.path, phase=r.phase, dt=r.dt, n_frames=n_frames, n_neurons=n_neurons,
                     n_inputs=r.n_inputs, n_blocks=n_blocks, block_inputs=r.and_block ** 2, roi=r.roi, loops=loops,

@@ -47,7 +47,9 @@ CONVENTIONS = ("neuromap NIR conventions: one step per dt (metadata 'dt', second
 def export_graph(model_dir, *, check: dict | None = None):
     """The NIR graph of the trained model in ``model_dir``; ``check`` (from :func:`agreement`) goes
     into the metadata."""
-    import nir
+    from neuromap.nir import require_nir
+
+    nir = require_nir()
 
     from neuromap import __version__
     from neuromap.loihi.mapping import DECAY_UNITY, map_model
@@ -131,7 +133,9 @@ def agreement(model_dir, recording) -> dict:
 
 def write_nir(graph, path) -> None:
     """Write ``graph`` to ``path`` whole or not at all."""
-    import nir
+    from neuromap.nir import require_nir
+
+    nir = require_nir()
 
     from neuromap.atomic import atomic_path
 

@@ -32,8 +32,9 @@ REFRACTORY_KEY = "neuromap_refractory_s"
 
 def read_graph(path):
     """Read a ``.nir`` file (HDF5) with nir; an unreadable file is a UserError."""
-    import nir
+    from neuromap.nir import require_nir
 
+    nir = require_nir()
     try:
         return nir.read(str(path), type_check=False)
     except FileNotFoundError:

@@ -67,7 +67,9 @@ def _config(info: dict, net, *, and_block: int | None, roi) -> "object":
 
 def import_to_dir(path, out_dir, *, dt: float | None = None, and_block: int | None = None, roi=None) -> dict:
     """``neuromap import``: read, check and convert the NIR graph at ``path``; write ``out_dir``."""
-    import nir
+    from neuromap.nir import require_nir
+
+    nir = require_nir()
 
     from neuromap.loihi.graph_mapping import describe
     from neuromap.nir.import_ import network_from_graph, read_graph

@@ -333,26 +333,9 @@ def snn_run(g: GraphRun, net: Network):
     return r
 
 
-def activity(g: GraphRun, net: Network, s_in) -> dict:
-    """Per-frame work of a network run for the energy accounting (T,) int arrays:
-    ``synaptic_ops`` (sum over projections of the non-zero fan-out of each spike: input and
-    population spikes, recurrent ones included), ``neuron_updates_active`` (neurons that received
-    a synaptic event or fired), ``spikes`` (all populations), ``neurons`` (total)."""
-    s_in = np.asarray(s_in).reshape(len(s_in), -1).astype(bool)
-    T = len(s_in)
-    ops = np.zeros(T, np.int64)
-    recv = {p.name: np.zeros((T, p.n), bool) for p in net.populations}
-    for pr in net.projections:
-        src = s_in if pr.src == "input" else g.spikes[pr.src]
-        if pr.recurrent:
-            src = np.vstack([np.zeros((1, src.shape[1]), bool), src[:-1]])
-        fan = (pr.weight != 0)
-        ops += (src.astype(np.int64) @ fan.sum(axis=0).astype(np.int64))
-        recv[pr.dst] |= (src.astype(np.int64) @ fan.T.astype(np.int64)) > 0
-    active = np.zeros(T, np.int64)
-    spikes = np.zeros(T, np.int64)
-    for p in net.populations:
-        active += (recv[p.name] | g.spikes[p.name]).sum(axis=1)
-        spikes += g.spikes[p.name].sum(axis=1)
-    return {"synaptic_ops": ops, "neuron_updates_active": active, "spikes": spikes,
-            "neurons": np.full(T, net.n_neurons, np.int64)}
+SPARSE_MIN = 200_000   # weight matrices larger than this and under 5 % dense are sparse synapses
+
+
+def is_sparse(w: np.ndarray) -> bool:
+    """Whether a projection is held as sparse synapses (Lava's ``Sparse``) rather than dense ones."""
+    return w.size > SPARSE_MIN and np.count_nonzero(w) < 0.05 * w.size

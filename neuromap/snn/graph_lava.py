@@ -22,9 +22,8 @@ from __future__ import annotations
 import numpy as np
 
 from neuromap.lava_net.runner import deadline_for, run_supervised
-from neuromap.snn.graph import GraphRun, Network, as_input, lava_form
+from neuromap.snn.graph import GraphRun, Network, as_input, is_sparse, lava_form
 
-SPARSE_MIN = 200_000   # weight matrices larger than this and under 5 % dense go to Lava's Sparse
 
 
 def _spec(net: Network, fixed: bool) -> dict:
@@ -80,7 +79,7 @@ def _graph_child(ctx, frames, spec):
     for i, pr in enumerate(spec["projs"]):
         w = pr["w"]
         kw = {"weight_exp": pr["weight_exp"], "num_weight_bits": 8} if fixed else {}
-        if w.size > SPARSE_MIN and np.count_nonzero(w) < 0.05 * w.size:
+        if is_sparse(w):
             import scipy.sparse as sp
             from lava.proc.sparse.process import Sparse
 

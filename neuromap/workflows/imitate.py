@@ -73,7 +73,9 @@ def _imitate(recording, model_dir, out_dir, *, backend: str, roi, andpool) -> di
     summary["andpool"] = andpool_summary(be, form)
     act = None
     if net is not None:
-        act = graph.activity(g, net, pre.flat)
+        from neuromap.energy.network import activity
+
+        act = activity(g, net, pre.flat)
         summary["network"] = {"source": "NIR (neuromap import)", "n_neurons_total": net.n_neurons,
                               "output": net.output, "spikes": g.counts(),
                               "synaptic_ops": int(act["synaptic_ops"].sum())}
