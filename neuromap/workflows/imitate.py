@@ -30,7 +30,7 @@ def imitate_to_dir(recording, model_dir, out_dir, *, backend: str = "numpy", roi
 
 
 def _imitate(recording, model_dir, out_dir, *, backend: str, roi, andpool) -> dict:
-    from neuromap.snn.lava_pipeline import andpool_summary, backend_for, check_andpool
+    from neuromap.snn.lava_pipeline import LAVA_BACKENDS, andpool_summary, backend_for, check_andpool
 
     from neuromap.nir.model import check_network_andpool, is_network_model, load_network_model
     from neuromap.snn import graph, graph_backends
@@ -46,7 +46,7 @@ def _imitate(recording, model_dir, out_dir, *, backend: str, roi, andpool) -> di
         get_backend(backend)  # unknown name or missing package: before any work
         if andpool is not None:
             check_andpool(andpool)
-        if backend not in ("lava", "lava-fixed"):
+        if backend not in LAVA_BACKENDS:
             backend_for(backend, None, None, cfg, andpool)  # raises if --andpool logic|neurons without Lava
         n_in = w.shape[1]
     truth = load_truth(recording)

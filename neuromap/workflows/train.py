@@ -40,7 +40,7 @@ def _train(recording, out_dir, *, roi, backend, config, max_loops, progress, and
     from neuromap.preprocess import preprocess_path
     from neuromap.rundir import train_summary, training_record, write_model_dir
     from neuromap.snn import get_backend
-    from neuromap.snn.lava_pipeline import LavaPipeline, andpool_summary, backend_for, check_andpool
+    from neuromap.snn.lava_pipeline import LAVA_BACKENDS, LavaPipeline, andpool_summary, backend_for, check_andpool
     from neuromap.task.training import train
 
     if max_loops is not None and max_loops < 1:
@@ -49,7 +49,7 @@ def _train(recording, out_dir, *, roi, backend, config, max_loops, progress, and
     be = get_backend(backend)
     if andpool is not None:
         check_andpool(andpool)
-    if backend not in ("lava", "lava-fixed"):
+    if backend not in LAVA_BACKENDS:
         backend_for(backend, None, None, cfg, andpool)  # raises if --andpool logic|neurons without Lava
     truth = load_truth(recording)
     pre = preprocess_path(recording, cfg, roi_from_arg(roi, cfg.and_block),

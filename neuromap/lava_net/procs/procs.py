@@ -111,6 +111,7 @@ from lava.proc.dense.process import LearningDense
 from lava.proc.lif.models import AbstractPyLifModelFixed, AbstractPyLifModelFloat, PyLifModelBitAcc
 from lava.proc.lif.process import LIF, LearningLIF
 
+from neuromap.loihi.cond_fixed import CondFixedParams, cond_step
 from neuromap.snn.model import Alg1Params, CondLIFParams, alg1_update, neuron_step
 
 
@@ -754,3 +755,62 @@ class PyLearningDenseModelBitApproxFast(LearningConnectionModelBitApproximate, A
             "y2_u": y_traces_history[-1, 1][:, np.newaxis],
             "y3_u": y_traces_history[-1, 2][:, np.newaxis],
         }
+
+
+# =============================================================================================
+# The conductance neuron in fixed point (Loihi 2 programmable neuron)
+# =============================================================================================
+
+class CondLIFInt(AbstractProcess):
+    """The paper's conductance LIF in integers, as a Loihi 2 programmable neuron would run it:
+    integer g and g * (E_x - x), 24-bit state (:mod:`neuromap.loihi.cond_fixed`).
+
+    ``params``: :meth:`neuromap.loihi.cond_fixed.CondFixedParams.to_dict`; ``g``, ``x``, ``refrac``:
+    the initial integer state (default 0); ``start``: idle steps (see the module docstring).
+    Input ``a_in``: the integer synaptic sum of 8-bit weight mantissas (Lava's ``Dense``, fixed
+    point). Outputs ``s_out`` and the traces ``x_out``, ``g_out``."""
+
+    def __init__(self, *, shape: ty.Tuple[int, ...], params: dict, g=0, x=0, refrac=0, start: int = 0,
+                 name: ty.Optional[str] = None) -> None:
+        super().__init__(shape=shape, params=dict(params), start=int(start), name=name)
+        self.a_in = InPort(shape=shape)
+        self.s_out = OutPort(shape=shape)
+        self.x_out = OutPort(shape=shape)
+        self.g_out = OutPort(shape=shape)
+        self.g = Var(shape=shape, init=np.broadcast_to(np.asarray(g, np.int64), shape).copy())
+        self.x = Var(shape=shape, init=np.broadcast_to(np.asarray(x, np.int64), shape).copy())
+        self.refrac = Var(shape=shape, init=np.broadcast_to(np.asarray(refrac, np.int64), shape).copy())
+
+
+@implements(proc=CondLIFInt, protocol=LoihiProtocol)
+@requires(CPU)
+@tag("fixed_pt")
+class PyCondLIFIntModelFixed(PyLoihiProcessModel):
+    """Integer conductance LIF: :func:`neuromap.loihi.cond_fixed.cond_step` on this model's Vars."""
+
+    a_in: PyInPort = LavaPyType(PyInPort.VEC_DENSE, np.int32, precision=24)
+    s_out: PyOutPort = LavaPyType(PyOutPort.VEC_DENSE, np.int32, precision=1)
+    x_out: PyOutPort = LavaPyType(PyOutPort.VEC_DENSE, np.int32, precision=24)
+    g_out: PyOutPort = LavaPyType(PyOutPort.VEC_DENSE, np.int32, precision=24)
+    g: np.ndarray = LavaPyType(np.ndarray, np.int64, precision=24)
+    x: np.ndarray = LavaPyType(np.ndarray, np.int64, precision=24)
+    refrac: np.ndarray = LavaPyType(np.ndarray, np.int64, precision=8)
+
+    def __init__(self, proc_params):
+        super().__init__(proc_params)
+        self._p = CondFixedParams(**proc_params["params"])
+        self._start = proc_params["start"]
+
+    def run_spk(self) -> None:
+        a = np.asarray(self.a_in.recv()).astype(np.int64)
+        if self.time_step <= self._start:
+            self.s_out.send(np.zeros(self.s_out.shape, dtype=np.int32))
+        else:
+            g, x, r, spikes = cond_step(np.asarray(self.g, np.int64), np.asarray(self.x, np.int64),
+                                        np.asarray(self.refrac, np.int64), a, self._p)
+            self.g[:] = g
+            self.x[:] = x
+            self.refrac[:] = r
+            self.s_out.send(spikes.astype(np.int32))
+        self.x_out.send(self.x)
+        self.g_out.send(self.g)
