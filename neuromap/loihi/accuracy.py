@@ -8,7 +8,8 @@ bit-accurate LIF) and the Loihi 2 fixed-point conductance neuron (``lava-loihi2`
 twin :func:`neuromap.loihi.cond_fixed.run_int`), on the same frames and weights, and measures per
 mapping, relative to the float spikes: ``within1`` = share of float spikes matched one-to-one by a
 spike of the same neuron at most 1 step away, ``extra`` = unmatched fixed-point spikes / float
-spikes (:func:`neuromap.crossval.compare.match_within`).
+spikes (:func:`neuromap.crossval.compare.match_within`); where the float model is silent,
+``within1`` is 1 and ``extra`` is the number of fixed-point spikes (0 meets the target).
 
 Inputs (deterministic, seeded): T frames of N = 3600 inputs in which 40 % of the frames are
 "movement" frames (bursts of 3-8 frames, like a leg's) with a share ``density`` of the inputs lit
@@ -32,9 +33,9 @@ from neuromap.config import ModelConfig
 
 TARGET_WITHIN1 = 0.95
 TARGET_EXTRA = 0.05
-DENSITIES = (0.003, 0.03, 0.3)
-WEIGHTS = (("trained", 5.0), ("dense", 0.05), ("dense", 0.5), ("dense", 5.0))
-REFRACTORY_STEPS = (3, 50)
+DENSITIES = (0.003, 0.01, 0.03, 0.3)
+WEIGHTS = (("trained", 1.0), ("trained", 5.0), ("dense", 0.005), ("dense", 0.05), ("dense", 0.5), ("dense", 5.0))
+REFRACTORY_STEPS = (3, 10, 50)
 
 
 def burst_frames(rng, T: int, N: int, density: float, active_share: float = 0.4) -> np.ndarray:

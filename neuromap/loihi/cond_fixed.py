@@ -12,18 +12,25 @@ against, bit for bit.
 **State and scales** (all integers, clipped to ``STATE_BITS`` = 24-bit signed, Loihi's state
 width): :math:`x = c_x (V - V_{rest})` with :math:`c_x = 2^{22}/(V_{exc} - V_{rest})` (so
 :math:`E_x = c_x (V_{exc}-V_{rest}) = 2^{22}`), and :math:`g = G/\lambda` with one unit
-:math:`\lambda = q\,2^{-s_a}` of conductance; the weights are 8-bit mantissas
-:math:`m = \mathrm{clip}(\mathrm{round}(w/q), 0, 255)`, :math:`q = w_{ref}/255`, and the synaptic
-input of a step is the integer :math:`a = \sum_i m_i s_i` (Lava's ``Dense``). :math:`s_a` is the
-largest shift (0..12) for which the largest conductance the weights can build (every input lit
-every step, :math:`\max_j \sum_i m_{ji} / (\Delta t/\tau_{g_e})`) fits the state.
+:math:`\lambda = q\,2^{-s_a}` of conductance; the weights are 16-bit mantissas
+:math:`m = \mathrm{clip}(\mathrm{round}(w/q), 0, 2^{16}-1)`, :math:`q = w_{ref}/(2^{16}-1)`, and the synaptic
+input of a step is the integer :math:`a = \sum_i m_i s_i`. The weights are 16-bit mantissas
+:math:`m = 2^8 m^{hi} + m^{lo}` carried by **two 8-bit synapses per input** (two Lava ``Dense``
+connections into two input ports of the neuron, which forms :math:`a = 2^8 a^{hi} + a^{lo}`): measured,
+one 8-bit synapse per input (q = w_ref/255) moves spikes in near-threshold regimes (down to 91 % of
+float spikes within +-1 step with trained-like weights at 1-3 % input density), because the float
+model itself, given 8-bit-rounded weights, fires differently there; 16-bit weights keep every
+regime of the sweep. It doubles the synaptic memory (43,200 8-bit synapses, still one core).
+:math:`s_a` (-16..12) is the largest shift for which the largest conductance the weights can build
+(every input lit every step, :math:`\max_j \sum_i m_{ji} / (\Delta t/\tau_{g_e})`) fits the state
+(a negative :math:`s_a` shifts a right, with rounding).
 
 **Step** (the reference's order, :mod:`neuromap.snn.model`), with :math:`R_s(y) = \lfloor (y +
 2^{s-1}) / 2^s \rfloor` (shift with rounding) and constants as 12-bit mantissas times a power of
 two (:func:`fixed_constant`: :math:`K_g 2^{-s_g} \approx \Delta t/\tau_{g_e}`,
 :math:`K_v 2^{-s_v} \approx \Delta t/\tau`, :math:`K_d 2^{-s_d} \approx (\Delta t/\tau)\lambda`):
 
-1. :math:`g \leftarrow g - R_{s_g}(K_g\,g) + 2^{s_a} a`
+1. :math:`g \leftarrow g - R_{s_g}(K_g\,g) + 2^{s_a} a` (:math:`R_{-s_a}(a)` for :math:`s_a < 0`)
 2. if refractory: :math:`x \leftarrow x_{reset}`, :math:`r \leftarrow r-1`; else
    :math:`x \leftarrow x - R_{s_v}(K_v\,x) + R_{s_d - s_1}\big(K_d\,R_{s_1}(g\,(E_x - x))\big)`
 3. spike iff not refractory and :math:`x \ge x_{th}`, :math:`x_{th} = \mathrm{round}(c_x(V_{thresh}-V_{rest}))`;
@@ -33,7 +40,7 @@ The product :math:`g\,(E_x - x)` of two 24-bit values is formed at double width 
 by :math:`s_1` before the multiplication by :math:`K_d` (the way Loihi's decay multiplies a 24-bit
 state by a 12-bit constant); that a Loihi 2 neuron program can do this is our assumption: the
 microcode ALU's operand widths are not given in the sources cited in
-:data:`neuromap.loihi.mapping.LOIHI2`. What differs from the float model: the 8-bit weights, the
+:data:`neuromap.loihi.mapping.LOIHI2`. What differs from the float model: the 16-bit weights, the
 12-bit constants (relative error < 2^-11 each), rounding of each shift, and saturation of x at the
 24-bit limit (only above threshold, where the neuron fires either way).
 """
@@ -50,7 +57,9 @@ from neuromap.errors import UserError
 STATE_BITS = 24
 STATE_MAX = 2 ** (STATE_BITS - 1) - 1
 STATE_MIN = -(2 ** (STATE_BITS - 1))
-WEIGHT_BITS = 8
+WEIGHT_BITS = 8          # per synapse (Lava's Dense: num_weight_bits <= 8)
+SYNAPSES_PER_INPUT = 2   # each weight is two 8-bit synapses, high and low byte: 16-bit weights
+MANT_BITS = WEIGHT_BITS * SYNAPSES_PER_INPUT
 CONST_BITS = 12
 E_X = 2 ** 22  # x units of V_exc - V_rest
 
@@ -101,7 +110,14 @@ class CondFixedParams:
 
     # conversions -------------------------------------------------------------------------------
     def quantize(self, w: np.ndarray) -> np.ndarray:
-        return np.clip(np.round(np.asarray(w, np.float64) / self.q), 0, 2 ** WEIGHT_BITS - 1).astype(np.int64)
+        """16-bit weight mantissas (int64)."""
+        return np.clip(np.round(np.asarray(w, np.float64) / self.q), 0, 2 ** MANT_BITS - 1).astype(np.int64)
+
+    @staticmethod
+    def split(m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The two 8-bit synapses (high byte, low byte) of 16-bit mantissas ``m``."""
+        m = np.asarray(m, np.int64)
+        return m >> WEIGHT_BITS, m & (2 ** WEIGHT_BITS - 1)
 
     def volts(self, x) -> np.ndarray:
         return self.v_rest + np.asarray(x, np.float64) / self.c_x
@@ -123,20 +139,20 @@ def map_cond(cfg: ModelConfig, w: np.ndarray | None, *, w_ref: float | None = No
         w_ref = float(np.max(w)) if w is not None and np.size(w) and np.max(w) > 0 else float(cfg.w_max)
     if not w_ref > 0:
         raise UserError("fixed-point conductance neuron: the largest weight must be positive")
-    q = w_ref / (2 ** WEIGHT_BITS - 1)
+    q = w_ref / (2 ** MANT_BITS - 1)
     E = cfg.v_exc - cfg.v_rest
     if not E > 0:
         raise UserError("fixed-point conductance neuron needs V_exc > V_rest")
     c_x = E_X / E
     kg = cfg.dt / cfg.tau_ge
     if w is not None and np.size(w):
-        m = np.clip(np.round(np.asarray(w, np.float64) / q), 0, 2 ** WEIGHT_BITS - 1)
+        m = np.clip(np.round(np.asarray(w, np.float64) / q), 0, 2 ** MANT_BITS - 1)
         a_max = float(m.sum(axis=1).max())
     else:
-        a_max = float((2 ** WEIGHT_BITS - 1) * cfg.n_inputs)
+        a_max = float((2 ** MANT_BITS - 1) * cfg.n_inputs)
     g_bound = a_max / min(1.0, kg) if a_max > 0 else 1.0
-    s_a = 0
-    while s_a < 12 and g_bound * 2 ** (s_a + 1) <= STATE_MAX:
+    s_a = -16
+    while s_a < 12 and g_bound * 2.0 ** (s_a + 1) <= STATE_MAX:
         s_a += 1
     K_g, s_g = fixed_constant(kg)
     K_v, s_v = fixed_constant(cfg.dt / cfg.tau)
@@ -161,7 +177,8 @@ def _rshift(y: np.ndarray, s: int) -> np.ndarray:
 def cond_step(g: np.ndarray, x: np.ndarray, r: np.ndarray, a: np.ndarray, p: CondFixedParams):
     """One step of the integer conductance neuron; ``g, x, r, a`` int64 arrays, returns new
     ``(g, x, r, spikes)`` (new arrays). See the module docstring."""
-    g = g - _rshift(p.K_g * g, p.s_g) + (np.asarray(a, np.int64) << p.s_a)
+    a = np.asarray(a, np.int64)
+    g = g - _rshift(p.K_g * g, p.s_g) + ((a << p.s_a) if p.s_a >= 0 else _rshift(a, -p.s_a))
     g = np.clip(g, STATE_MIN, STATE_MAX)
     clamped = r > 0
     wide = _rshift(g * (p.E_x - x), p.s_1)
@@ -176,7 +193,8 @@ def cond_step(g: np.ndarray, x: np.ndarray, r: np.ndarray, a: np.ndarray, p: Con
 
 
 def run_int(frames: np.ndarray, mant: np.ndarray, p: CondFixedParams, init=None) -> dict:
-    """The integer numpy twin: frames (T, N) bool, mantissas (n, N) int. Returns ``{"spikes",
+    """The integer numpy twin: frames (T, N) bool, 16-bit mantissas (n, N) int (its own synaptic
+    sum, one matrix product, where Lava sums the two 8-bit synapses separately). Returns ``{"spikes",
     "g", "x"}`` (T, n) and the final ``"state"`` (g, x, r)."""
     s = np.asarray(frames, bool)
     mant = np.asarray(mant, np.int64)

@@ -1,6 +1,7 @@
 """Loihi 1 resources of the mapped network, and the summary of the mapping a run reports.
 
-:func:`resource_map`: per-core limits of Loihi 1 (:data:`neuromap.loihi.mapping.LOIHI1`) against
+:func:`resource_map`: per-core limits of Loihi 1 (:data:`neuromap.loihi.mapping.LOIHI1`; :func:`describe`
+puts Loihi 2's beside them, from :mod:`neuromap.loihi.chips`) against
 what the mapped network needs; synaptic memory is counted like NengoLoihi counts it (per input
 axon, groups of up to 64 synapses, each group ``n*(weight+delay+tag bits) + 10`` header bits
 rounded up to 64-bit words, dense format without index bits). :func:`describe`: parameters,
@@ -78,12 +79,20 @@ def resource_map(cfg: ModelConfig, m: LoihiMapping | None = None, *, andpool: st
 
 def describe(cfg: ModelConfig, w: np.ndarray, *, driving_force="calibrated", andpool: str = "neurons") -> dict:
     """Mapping parameters, quantization report, resource table and the limits' source (JSON-able)."""
+    from neuromap.loihi.chips import add_loihi2, limits_table
+
     m = map_model(cfg, w, driving_force=driving_force)
+    q = quantization_report(m, w, cfg)
+    q["chip_limits"] = {"weight_bits": {"loihi1": LOIHI1["weight_mantissa_bits"], "loihi2": 8},
+                        "state_bits": {"loihi1": LOIHI1["state_bits"], "loihi2": 24},
+                        "source": "neuromap.loihi.chips.LIMITS (each limit with its source)"}
     return {
-        "target": "Loihi 1 (Lava 0.10 bit-accurate fixed-point models on the CPU)",
+        "target": "Loihi 1 CUBA mapping (Lava 0.10 bit-accurate fixed-point models on the CPU); limits of "
+                  "Loihi 1 and Loihi 2 side by side",
         "parameters": {k: v for k, v in m.to_dict().items() if k != "notes"},
-        "quantization": quantization_report(m, w, cfg),
-        "resources": resource_map(cfg, m, andpool=andpool),
+        "quantization": q,
+        "resources": add_loihi2(resource_map(cfg, m, andpool=andpool)),
         "limits": dict(LOIHI1),
         "limits_source": LIMIT_SOURCES,
+        "chips": limits_table(),
     }

@@ -69,7 +69,7 @@ def _training_table(conditions, results) -> pd.DataFrame:
 
 
 def build_report(out_dir, conditions, results, validate_dirs, energy_dirs, *, elapsed_s: float,
-                 animation=None, workers: int | None = None) -> Path:
+                 animation=None, workers: int | None = None, lava: dict | None = None) -> Path:
     from neuromap.config import load_model
     from neuromap.task.legs import Priors
 
@@ -154,6 +154,11 @@ is *false* (`neuromap.task.metrics`). Latency is from the movement's start.""")
 
     # ---- Lava mapping -------------------------------------------------------------------
     _mapping_section(rep, default)
+    # ---- Lava end to end ---------------------------------------------------------------
+    if lava is not None:
+        from neuromap.report.lava_section import add_lava_section
+
+        add_lava_section(rep, lava)
     # ---- cross-validation ---------------------------------------------------------------
     _crossval_section(rep, validate_dirs)
     # ---- energy -------------------------------------------------------------------------
@@ -247,7 +252,7 @@ def _crossval_section(rep, validate_dirs) -> None:
     with np.load(Path(validate_dir) / "runs.npz") as z:
         names = [k[len("spikes_"):] for k in z.files if k.startswith("spikes_")]
         runs = {n.replace("_", "-"): SnnRun(z[f"spikes_{n}"], z[f"v_{n}"], z[f"g_{n}"]) for n in names}
-    order = [b for b in ("numpy", "brian2", "lava", "lava-fixed") if b in runs]
+    order = [b for b in ("numpy", "brian2", "lava", "lava-fixed", "lava-loihi2") if b in runs]
     truth = load_truth(result["recording"])
     add_to_report(rep, result, {k: runs[k] for k in order}, movements=None if truth is None else truth.movements)
 

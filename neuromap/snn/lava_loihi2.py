@@ -2,7 +2,8 @@ r"""Backend ``lava-loihi2``: the conductance neuron itself in fixed point, on La
 
 Network (``Loihi2SimCfg(select_tag="fixed_pt")``)::
 
-    FrameSource --> Dense(8-bit mantissas) --a (integer sum)--> CondLIFInt(6) --> SpikeSink
+    FrameSource --> Dense(high bytes) --a_hi--> CondLIFInt(6) --> SpikeSink
+               \-> Dense(low bytes)  --a_lo--^   (a = 2^8 a_hi + a_lo: 16-bit weights, 2 synapses per input)
 
 ``CondLIFInt``'s ``fixed_pt`` model runs :func:`neuromap.loihi.cond_fixed.cond_step`: integer g
 and g * (E_x - x), 24-bit state, as Loihi 2's programmable neurons allow (Loihi 1's fixed CUBA
@@ -41,16 +42,19 @@ def result(out, p: CondFixedParams) -> SnnRun:
 
 
 def build(src_port, mant, p: CondFixedParams, init, start: int, rec: Recorder, n: int):
-    """Dense + CondLIFInt after ``src_port`` (I10 spikes); records spikes, x, g. Returns the neuron."""
+    """Two Dense (high and low byte of each 16-bit weight) + CondLIFInt after ``src_port`` (I10
+    spikes); records spikes, x, g. Returns the neuron."""
     from lava.proc.dense.process import Dense
 
     from neuromap.lava_net.procs.procs import CondLIFInt
 
     g0, x0, r0 = init
-    conn = Dense(weights=mant, weight_exp=0, num_weight_bits=8, name="synapses")
+    hi, lo = p.split(mant)
     neu = CondLIFInt(shape=(n,), params=p.to_dict(), g=g0, x=x0, refrac=r0, start=start, name="neurons")
-    src_port.connect(conn.s_in)
-    conn.a_out.connect(neu.a_in)
+    for part, port, nm in ((hi, neu.a_in, "synapses_hi"), (lo, neu.a_lo_in, "synapses_lo")):
+        conn = Dense(weights=part, weight_exp=0, num_weight_bits=8, name=nm)
+        src_port.connect(conn.s_in)
+        conn.a_out.connect(port)
     rec.add(neu.s_out, (n,), "spikes")
     rec.add(neu.x_out, (n,), "x", "int64")
     rec.add(neu.g_out, (n,), "g", "int64")
@@ -117,7 +121,9 @@ def describe_mapping(cfg: ModelConfig, w: np.ndarray) -> dict:
     m = p.quantize(w)
     d["backend"] = ("lava-loihi2 (fixed_pt: integer conductance neuron, Loihi 2 programmable neuron; "
                     "the CUBA parameters above are the Loihi 1 mapping, for comparison)")
-    d["conductance_neuron"] = {"params": p.to_dict(), "weight_step": p.q,
+    d["conductance_neuron"] = {"params": p.to_dict(), "weight_step": p.q, "weight_bits": 16,
+                               "synapses": "two 8-bit synapses per input (high and low byte): "
+                                           f"{2 * w.size} synapses, 2x the synaptic memory of the CUBA mapping",
                                "weights_rounded_to_zero": int(((w > 0) & (m == 0)).sum()),
                                "max_weight_error": float(np.abs(m * p.q - w).max()) if w.size else 0.0}
     return d

@@ -140,8 +140,12 @@ def run(out_dir="reports", work_dir="build/demo", *, quick: bool = False,
         tripod = run_f[(c0, "tripod", "numpy")]
         en_f = {prof: submit(f"energy-{prof}", energy_of, tripod, prof, work / "energy" / prof) for prof in SHIPPED}
         anim_f = submit("animation", animate_run, tripod, work / "animation" / "tripod.gif")
-        recordings, models, runs, validate_dirs, energy_dirs, animation = client.gather(
-            [rec_f, model_f, run_f, val_f, en_f, anim_f])
+        from neuromap.workflows.demo_lava import lava_part  # training in Lava, both Andpools, fixed-point sweep
+
+        lava_f = submit("lava", lava_part, default_paths, model_f[c0], tripod, run_f[(c0, "tripod", "lava")], work) \
+            if "lava" in backends else None
+        recordings, models, runs, validate_dirs, energy_dirs, animation, lava = client.gather(
+            [rec_f, model_f, run_f, val_f, en_f, anim_f, lava_f])
     results = {c.name: {"paths": recordings[c.name], "model": Path(models[c.name]), "runs": {}} for c in conditions}
     for (name, gait, be), d in runs.items():
         results[name]["runs"][(gait, be)] = Path(d)
@@ -151,6 +155,6 @@ def run(out_dir="reports", work_dir="build/demo", *, quick: bool = False,
 
     path = build_report(out_dir, conditions, results, {g: Path(d) for g, d in validate_dirs.items()},
                         {p: Path(d) for p, d in energy_dirs.items()}, elapsed_s=time.perf_counter() - t0,
-                        animation=animation, workers=n)
+                        animation=animation, workers=n, lava=lava)
     _log(f"report written to {path} in {time.perf_counter() - t0:.0f} s")
     return path

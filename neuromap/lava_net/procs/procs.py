@@ -767,13 +767,15 @@ class CondLIFInt(AbstractProcess):
 
     ``params``: :meth:`neuromap.loihi.cond_fixed.CondFixedParams.to_dict`; ``g``, ``x``, ``refrac``:
     the initial integer state (default 0); ``start``: idle steps (see the module docstring).
-    Input ``a_in``: the integer synaptic sum of 8-bit weight mantissas (Lava's ``Dense``, fixed
-    point). Outputs ``s_out`` and the traces ``x_out``, ``g_out``."""
+    Inputs ``a_in`` and ``a_lo_in``: the integer synaptic sums of the high and the low 8-bit synapses
+    of each 16-bit weight (two Lava ``Dense``, fixed point); the drive is ``(a_in << 8) + a_lo_in``.
+    Outputs ``s_out`` and the traces ``x_out``, ``g_out``."""
 
     def __init__(self, *, shape: ty.Tuple[int, ...], params: dict, g=0, x=0, refrac=0, start: int = 0,
                  name: ty.Optional[str] = None) -> None:
         super().__init__(shape=shape, params=dict(params), start=int(start), name=name)
         self.a_in = InPort(shape=shape)
+        self.a_lo_in = InPort(shape=shape)
         self.s_out = OutPort(shape=shape)
         self.x_out = OutPort(shape=shape)
         self.g_out = OutPort(shape=shape)
@@ -789,6 +791,7 @@ class PyCondLIFIntModelFixed(PyLoihiProcessModel):
     """Integer conductance LIF: :func:`neuromap.loihi.cond_fixed.cond_step` on this model's Vars."""
 
     a_in: PyInPort = LavaPyType(PyInPort.VEC_DENSE, np.int32, precision=24)
+    a_lo_in: PyInPort = LavaPyType(PyInPort.VEC_DENSE, np.int32, precision=24)
     s_out: PyOutPort = LavaPyType(PyOutPort.VEC_DENSE, np.int32, precision=1)
     x_out: PyOutPort = LavaPyType(PyOutPort.VEC_DENSE, np.int32, precision=24)
     g_out: PyOutPort = LavaPyType(PyOutPort.VEC_DENSE, np.int32, precision=24)
@@ -802,7 +805,7 @@ class PyCondLIFIntModelFixed(PyLoihiProcessModel):
         self._start = proc_params["start"]
 
     def run_spk(self) -> None:
-        a = np.asarray(self.a_in.recv()).astype(np.int64)
+        a = (np.asarray(self.a_in.recv()).astype(np.int64) << 8) + np.asarray(self.a_lo_in.recv()).astype(np.int64)
         if self.time_step <= self._start:
             self.s_out.send(np.zeros(self.s_out.shape, dtype=np.int32))
         else:
