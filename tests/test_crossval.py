@@ -239,18 +239,16 @@ def test_validate_all_backends_and_loihi_check(tmp_path):
     rec = tmp_path / "tiny.npz"
     _tiny_recording(rec, cfg)
     model = _model_dir(tmp_path, cfg, w)
-    for b in ("lava", "lava-fixed", "lava-loihi2"):
+    for b in ("lava", "lava-fixed"):
         require_backend(b)
     from neuromap.workflows.validate import validate_to_dir
 
     res = validate_to_dir(rec, model, tmp_path / "cv")
-    assert set(res["backends"]) == {"numpy", "brian2", "lava", "lava-fixed", "lava-loihi2"}
+    assert set(res["backends"]) == {"numpy", "brian2", "lava", "lava-fixed"}
     for a, b in (("numpy", "brian2"), ("numpy", "lava"), ("brian2", "lava")):
         p = crossval.pair(res, a, b)
         assert p["identical_spikes"] and p["v_mV"]["max_rel"] < 1e-9, (a, b)
-    p = crossval.pair(res, "numpy", "lava-loihi2")  # the fixed-point conductance neuron: same spikes here
-    assert p["identical_spikes"] and p["v_mV"]["max_abs"] < 0.2, p["v_mV"]  # 8-bit weights: 0.5 -> 0.51
-    assert res["andpool"]["lava"]["ran_in"] == "lava" and res["andpool"]["lava-loihi2"]["i10_equal_host"]
+    assert res["andpool"]["lava"]["ran_in"] == "lava" and res["andpool"]["lava-fixed"]["i10_equal_host"]
     fx = crossval.pair(res, "lava", "lava-fixed")
     assert fx["within"]["pm1"]["recall"] == 1.0 and fx["within"]["pm1"]["extra"] == 0.0
     lc = res["loihi_check"]

@@ -85,14 +85,20 @@ def test_validate_failed_backend_exit_code(demo_recordings, trained_model, tmp_p
                        "error: validate: backend lava-fixed failed: RuntimeError: simulated crash"]
 
 
+@pytest.fixture(scope="module")
+def numpy_tripod(demo_recordings, trained_model, tmp_path_factory):
+    ref = tmp_path_factory.mktemp("np-tripod") / "run"
+    assert main(["imitate", str(demo_recordings["tripod"]), "--model", str(trained_model), "--out", str(ref)]) == 0
+    return ref
+
+
 @pytest.mark.parametrize("backend,andpool", [("lava", None), ("lava", "neurons"), ("lava-fixed", "logic")])
-def test_imitate_andpool_in_lava(demo_recordings, trained_model, tmp_path, backend, andpool):
+def test_imitate_andpool_in_lava(demo_recordings, trained_model, numpy_tripod, tmp_path, backend, andpool):
     """The demo's tripod through one Lava network from events to spikes: the summary says which
     Andpool ran and how many Lava processes; spikes identical to numpy's (lava) / within the fixed
     mapping's tolerance (lava-fixed: same hits)."""
     tri = str(demo_recordings["tripod"])
-    ref = tmp_path / "numpy"
-    assert main(["imitate", tri, "--model", str(trained_model), "--out", str(ref)]) == 0
+    ref = numpy_tripod
     out = tmp_path / "lava"
     args = ["imitate", tri, "--model", str(trained_model), "--out", str(out), "--backend", backend]
     if andpool:

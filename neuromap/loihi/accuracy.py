@@ -2,9 +2,9 @@ r"""How well the two fixed-point mappings keep the float model's spikes, regime 
 
 :func:`sweep` runs, for every regime of a grid (input density x weight scale x refractory
 period, plus the stress case), the float reference (:mod:`neuromap.snn.reference`), the Loihi 1
-CUBA mapping (the ``lava-fixed`` backend's integers, by the numpy integer Loihi model
-:func:`neuromap.loihi.emulation.loihi_integer_reference`, which the tests check equal to Lava's
-bit-accurate LIF) and the Loihi 2 fixed-point conductance neuron (``lava-loihi2``, by its integer
+CUBA mapping (the ``lava-fixed`` backend's integers, by its integer twin
+:func:`neuromap.loihi.mapping.loihi_run`, which the backend conformance suite checks equal to
+Lava's bit-accurate LIF bit for bit) and the Loihi 2 fixed-point conductance neuron (:mod:`neuromap.snn.lava_loihi2`, by its integer
 twin :func:`neuromap.loihi.cond_fixed.run_int`), on the same frames and weights, and measures per
 mapping, relative to the float spikes: ``within1`` = share of float spikes matched one-to-one by a
 spike of the same neuron at most 1 step away, ``extra`` = unmatched fixed-point spikes / float
@@ -74,17 +74,14 @@ def agreement(ref: np.ndarray, other: np.ndarray) -> dict:
 
 def cuba_spikes(frames: np.ndarray, w: np.ndarray, cfg: ModelConfig) -> np.ndarray:
     """Spikes of the Loihi 1 CUBA mapping (``lava-fixed``'s integers) by the numpy integer model."""
-    from neuromap.loihi.emulation import loihi_integer_reference
-    from neuromap.loihi.mapping import map_model
+    from neuromap.loihi.mapping import loihi_run, map_model
 
     m = map_model(cfg, w)
-    out = loihi_integer_reference(frames, m.quantize(w), m.weight_exp, m.du, m.dv, m.vth, m.refractory_steps,
-                                  du_offset=1, delay=0, convention="lava")
-    return out["spikes"]
+    return loihi_run(frames, m.quantize(w), m)[0]
 
 
 def cond_spikes(frames: np.ndarray, w: np.ndarray, cfg: ModelConfig) -> np.ndarray:
-    """Spikes of the Loihi 2 fixed-point conductance neuron (``lava-loihi2``'s integers)."""
+    """Spikes of the Loihi 2 fixed-point conductance neuron (its integer twin)."""
     from neuromap.loihi.cond_fixed import map_cond, run_int
 
     p = map_cond(cfg, w)
@@ -143,7 +140,7 @@ def figure(table, path) -> None:
     for ax, what, ttl, tgt in ((axes[0], "within1", "float spikes not matched within ±1 step", 1 - TARGET_WITHIN1),
                                (axes[1], "extra", "extra spikes (share of float spikes)", TARGET_EXTRA)):
         for name, mk, lab in (("loihi1_cuba", "o", "Loihi 1 CUBA mapping (lava-fixed)"),
-                              ("loihi2_cond", "s", "Loihi 2 fixed-point conductance (lava-loihi2)")):
+                              ("loihi2_cond", "s", "Loihi 2 fixed-point conductance neuron")):
             y = table[f"{name}_{what}"].to_numpy()
             y = 1 - y if what == "within1" else y
             ax.scatter(x, 100 * y, marker=mk, label=lab, alpha=0.8)

@@ -252,7 +252,7 @@ def _crossval_section(rep, validate_dirs) -> None:
     with np.load(Path(validate_dir) / "runs.npz") as z:
         names = [k[len("spikes_"):] for k in z.files if k.startswith("spikes_")]
         runs = {n.replace("_", "-"): SnnRun(z[f"spikes_{n}"], z[f"v_{n}"], z[f"g_{n}"]) for n in names}
-    order = [b for b in ("numpy", "brian2", "lava", "lava-fixed", "lava-loihi2") if b in runs]
+    order = [b for b in ("numpy", "brian2", "lava", "lava-fixed") if b in runs]
     truth = load_truth(result["recording"])
     add_to_report(rep, result, {k: runs[k] for k in order}, movements=None if truth is None else truth.movements)
 

@@ -73,7 +73,7 @@ def add_lava_section(rep, lava: dict) -> None:
     from neuromap.loihi.accuracy import TARGET_EXTRA, TARGET_WITHIN1, figure
 
     rep.heading("Lava end to end: Andpool and learning inside the network, fixed point in every regime")
-    rep.text("With `--backend lava|lava-fixed|lava-loihi2` one Lava network runs from the events to the spikes: the "
+    rep.text("With `--backend lava|lava-fixed` one Lava network runs from the events to the spikes: the "
              "source process frames the events (40 ms, ROI), the 10x10 Andpool runs as Lava processes (`--andpool "
              "logic`, the default: one AND process; `--andpool neurons`: Lava `Sparse` + one `LIF` per block), then "
              "the SNN. `--andpool host` pools with numpy instead. Tripod of the default condition:")

@@ -1,4 +1,4 @@
-r"""Backend ``lava-loihi2``: the conductance neuron itself in fixed point, on Lava's CPU simulator.
+r"""The conductance neuron itself in fixed point (Loihi 2), as a Lava network on Lava's CPU simulator.
 
 Network (``Loihi2SimCfg(select_tag="fixed_pt")``)::
 
@@ -11,8 +11,10 @@ neuron is the ``lava-fixed`` backend, whose constant driving force breaks down u
 The parameters come from :func:`neuromap.loihi.cond_fixed.map_cond`; the integer numpy twin
 :func:`neuromap.loihi.cond_fixed.run_int` gives the same spikes, g and x bit for bit (tested).
 ``v``/``g`` of the result are converted back to volts and conductance; ``run.raw`` holds the
-integer traces and the parameters. Inference only: training runs on ``lava`` (Algorithm 1) or
-``lava-fixed`` (Lava's learning engine).
+integer traces and the parameters. Inference only, so it is *not* a registered backend
+(:mod:`neuromap.snn.backend`'s conformance suite requires a training pass): it is run by
+``tests/test_cond_fixed.py`` and, through its integer twin, by the accuracy sweep
+(:mod:`neuromap.loihi.accuracy`) in the report.
 """
 from __future__ import annotations
 
@@ -105,22 +107,17 @@ def run(frames: np.ndarray, w: np.ndarray, cfg: ModelConfig, state: NeuronState 
     return result(out, p)
 
 
-def train_pass(*args, **kwargs):
-    raise UserError("backend lava-loihi2 runs inference only: train with --backend lava (Algorithm 1) or "
-                    "lava-fixed (Lava's learning engine), then imitate or validate with lava-loihi2")
-
-
 def describe_mapping(cfg: ModelConfig, w: np.ndarray) -> dict:
     """Parameters of the fixed-point conductance neuron, the quantization of the weights and both
     chips' limits (:func:`neuromap.loihi.mapping.describe`)."""
-    from neuromap.loihi.mapping import describe
+    from neuromap.loihi.resources import describe
 
     w = as_weights(w, cfg)
     d = describe(cfg, w)
     p = map_cond(cfg, w)
     m = p.quantize(w)
-    d["backend"] = ("lava-loihi2 (fixed_pt: integer conductance neuron, Loihi 2 programmable neuron; "
-                    "the CUBA parameters above are the Loihi 1 mapping, for comparison)")
+    d["model"] = ("fixed_pt integer conductance neuron (Loihi 2 programmable neuron); the CUBA parameters "
+                  "above are the Loihi 1 mapping, for comparison")
     d["conductance_neuron"] = {"params": p.to_dict(), "weight_step": p.q, "weight_bits": 16,
                                "synapses": "two 8-bit synapses per input (high and low byte): "
                                            f"{2 * w.size} synapses, 2x the synaptic memory of the CUBA mapping",

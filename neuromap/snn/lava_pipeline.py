@@ -16,11 +16,10 @@ For ``imitate``, ``train`` and ``validate`` with a Lava backend and ``--andpool 
   Lava ``LIF`` per 10x10 block behind Lava's ``Sparse`` (one step later); see
   :func:`neuromap.snn.lava_float.pool`. ``--andpool host`` is the explicit alternative: numpy pools
   on the host (:mod:`neuromap.preprocess`) and the Lava network starts at the I10 frames.
-- **SNN**: float (``lava``: ``Dense`` + ``CondLIF``, or ``Alg1Dense`` learning Algorithm 1),
+- **SNN**: float (``lava``: ``Dense`` + ``CondLIF``, or ``Alg1Dense`` learning Algorithm 1) or
   fixed point (``lava-fixed``: the Loihi 1 CUBA mapping, ``Dense`` + ``RefractoryLIF``, or Lava's
-  learning engine ``LearningDense`` + ``LabelLIF``) or the fixed-point conductance neuron
-  (``lava-loihi2``: ``Dense`` + ``CondLIFInt``), as in :mod:`neuromap.snn.lava_float`,
-  :mod:`neuromap.snn.lava_fixed` and :mod:`neuromap.snn.lava_loihi2`; every delay the Andpool adds is absorbed (the neuron idles for
+  learning engine ``LearningDense`` + ``LabelLIF``), as in :mod:`neuromap.snn.lava_float` and
+  :mod:`neuromap.snn.lava_fixed`; every delay the Andpool adds is absorbed (the neuron idles for
   ``start`` steps, the labels are delayed by the Andpool's lead), so step k of the result is frame
   k, exactly as with host pooling.
 
@@ -46,7 +45,7 @@ from neuromap.snn.model import NeuronState
 
 ANDPOOL_FORMS = ("logic", "neurons", "host")
 DEFAULT_ANDPOOL = "logic"
-LAVA_BACKENDS = ("lava", "lava-fixed", "lava-loihi2")
+LAVA_BACKENDS = ("lava", "lava-fixed")
 
 
 def check_andpool(form: str) -> str:
@@ -117,13 +116,7 @@ def _net_child(ctx, frames: _Frames, T: int, loops: int, andpool: str, cfg: Mode
     rec.add(i10_port, (N,), "i10")
     exceptions, extra = {}, {}
     u0, v0, r0 = init
-    if fixed is not None and "cond" in fixed:  # Loihi 2 fixed-point conductance neuron (inference)
-        from neuromap.loihi.cond_fixed import CondFixedParams
-        from neuromap.snn.lava_loihi2 import build
-
-        neu = build(i10_port, w, CondFixedParams(**fixed["cond"]), init, lead, rec, n)
-        traces = (("x", None, None), ("g", None, None))
-    elif fixed is None:
+    if fixed is None:
         from neuromap.lava_net.procs.procs import CondLIF
 
         if learn:
@@ -173,12 +166,11 @@ def _net_child(ctx, frames: _Frames, T: int, loops: int, andpool: str, cfg: Mode
             neu = RefractoryLIF(shape=(n,), u=u0, v=v0, refrac=r0, du=mp["du"], dv=mp["dv"], vth=mp["vth"],
                                 refractory_period=mp["refractory_steps"], start=lead, name="neurons")
         traces = (("v", neu.v_out, "int64"), ("u", neu.u_out, "int64"))
-    if fixed is None or "cond" not in fixed:
-        i10_port.connect(conn.s_in)
-        conn.a_out.connect(neu.a_in)
-        rec.add(neu.s_out, (n,), "spikes")
-        for key, port, dt_ in traces:
-            rec.add(port, (n,), key, dt_)
+    i10_port.connect(conn.s_in)
+    conn.a_out.connect(neu.a_in)
+    rec.add(neu.s_out, (n,), "spikes")
+    for key, port, dt_ in traces:
+        rec.add(port, (n,), key, dt_)
     procs = find_processes(neu)
     extra["n_processes"] = len(procs)
     extra["processes"] = sorted(type(p).__name__ for p in procs)
@@ -189,8 +181,6 @@ def _net_child(ctx, frames: _Frames, T: int, loops: int, andpool: str, cfg: Mode
         out[key] = rec.read(key, lead)
     if fixed is None:
         out["state"] = (neu.g.get().copy(), neu.v.get().copy(), neu.refrac.get().astype(np.int64))
-    elif "cond" in fixed:
-        out["state"] = (neu.g.get().copy(), neu.x.get().copy(), neu.refrac.get().copy())
     else:
         out["state"] = (neu.u.get().copy(), neu.v.get().copy(), neu.refrac.get().astype(np.int64))
     if learn:
@@ -258,7 +248,6 @@ class LavaPipeline:
         self.name, self.andpool, self.cfg = backend, andpool, cfg
         self.fixed = backend == "lava-fixed"
         self.arithmetic = "fixed" if self.fixed else "float"
-        self.cond = backend == "lava-loihi2"
         self.rec = rec
         self.roi = check_roi(roi, rec.sensor_size, cfg.and_block)
         self.win = int(round(cfg.dt * 1e6))
@@ -307,15 +296,6 @@ class LavaPipeline:
     def run(self, frames, w, cfg: ModelConfig, state: NeuronState | None = None, **_):
         self._check_frames(frames)
         w = as_weights(w, cfg)
-        if self.cond:
-            from neuromap.loihi.cond_fixed import map_cond
-            from neuromap.snn import lava_loihi2 as l2
-
-            p = map_cond(cfg, w)
-            out = self._go(p.quantize(w), l2.int_state(state, p, cfg.n_neurons), None, 0, {"cond": p.to_dict()},
-                           "fixed-point conductance neuron")
-            l2.make_state(out, p, state)
-            return l2.result(out, p)
         if not self.fixed:
             st = state.copy() if state is not None else NeuronState.initial(cfg)
             out = self._go(w, (st.g, st.v, st.refrac), None, 0, None, "float")
@@ -335,8 +315,6 @@ class LavaPipeline:
     def train_pass(self, frames, labels, w, cfg: ModelConfig, *, state: NeuronState | None = None, step0: int = 0,
                    **_):
         self._check_frames(frames)
-        if self.cond:
-            return self.backend.train_pass()
         if not isinstance(w, np.ndarray) or w.dtype != np.float64:
             raise UserError("train_pass needs the weights as a float64 numpy array (updated in place)")
         as_weights(w, cfg)

@@ -53,7 +53,7 @@ from neuromap.errors import UserError
 
 GRID_KEYS = ("seed", "noise_hz", "pose", "gait", "backend", "profile")
 #: backends run in a fresh process per task (they fork their own workers)
-FRESH_PROCESS_BACKENDS = ("lava", "lava-fixed", "lava-loihi2")
+FRESH_PROCESS_BACKENDS = ("lava", "lava-fixed")
 
 
 # ---- the spec --------------------------------------------------------------------------------
