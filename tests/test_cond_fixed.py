@@ -53,9 +53,8 @@ def test_cond_step_is_the_reference_order():
 @pytest.fixture(scope="module")
 def tripod_i10(demo_recordings):
     from neuromap.preprocess import preprocess_path
-    from neuromap.frames.roi import roi_from_arg
 
-    pre = preprocess_path(demo_recordings["tripod"], CFG, roi_from_arg("auto", demo_recordings["tripod"], 10))
+    pre = preprocess_path(demo_recordings["tripod"], CFG, "auto")
     return pre.flat
 
 

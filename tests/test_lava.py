@@ -2,6 +2,8 @@
 implement. Each Lava network costs ~2-3 s (start-up), so the inputs are short and few."""
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from nm_deps import require  # noqa: E402
 
@@ -173,3 +175,22 @@ def test_bad_pool_realization_is_a_user_error():
     # bad frames, weights and labels: tests/test_backend_conformance.py, for every backend alike
     with pytest.raises(UserError, match="realization"):
         lb.pool(np.zeros((2, 20, 20), bool), 10, realization="magic")
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(1, 12), st.integers(1, 6), st.integers(1, 9), st.floats(0.0, 1.0), st.integers(0, 2 ** 32 - 1))
+def test_pool_fast_path_equals_numpy(b, hb, wb8, density, seed):
+    """The AndPool/OrPool models' packed fast path (W % 8 == 0) equals neuromap.pooling, ragged
+    borders included."""
+    from neuromap.lava_net.procs import procs as P
+
+    rng = np.random.default_rng(seed)
+    H, W = hb * b + int(rng.integers(0, b)), 8 * wb8 * max(1, -(-b // 8))
+    if W < b:
+        return
+    f = rng.random((H, W)) < density
+    f[:b, :b] = True
+
+    packed = np.packbits(f.reshape(-1))
+    assert np.array_equal(P.pool_packed(packed, H, W, b, True), pooling.andpool(f[None], b)[0])
+    assert np.array_equal(P.pool_packed(packed, H, W, b, False), pooling.orpool(f[None], b)[0])

@@ -31,7 +31,6 @@ def run(default: dict, work: Path) -> dict:
     """``default``: the default condition's results (``paths``, ``model``, ``runs``) from
     :func:`neuromap.workflows.demo.run_condition`. Returns what the report section reads."""
     from neuromap.config import load_model
-    from neuromap.frames.roi import roi_from_arg
     from neuromap.loihi.accuracy import sweep
     from neuromap.preprocess import preprocess_path
     from neuromap.workflows.imitate import imitate_to_dir
@@ -58,7 +57,7 @@ def run(default: dict, work: Path) -> dict:
     out["andpool"]["logic"] = default["runs"][("tripod", "lava")]
     out["numpy_tripod"] = default["runs"][("tripod", "numpy")]
     cfg = load_model(default["model"])
-    pre = preprocess_path(default["paths"]["tripod"], cfg, roi_from_arg(None, default["paths"]["tripod"], cfg.and_block))
+    pre = preprocess_path(default["paths"]["tripod"], cfg)  # the model's ROI
     t0 = time.perf_counter()
     out["sweep"] = sweep(cfg, stress_frames=pre.flat)
     out["timing_s"]["fixed-point sweep"] = time.perf_counter() - t0
