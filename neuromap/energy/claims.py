@@ -143,7 +143,16 @@ def judge_claims(run_dir, profiles=SNN_PROFILES + ("cmos14nm",), *, counters: Co
                     continue
                 power = "gated" if what.endswith("gated") else "always-on"
                 e, bands = scenario_energy(c, prof, scen, include_static=what.startswith("stages+static"), power=power)
-                if what.startswith("stages"):
+                inside = what.startswith("stages+static") and prof.static.inside_unit_energies
+                if inside:
+                    # the all-in per-event figure holds static power at a busy benchmark's activity only: for
+                    # this network the chip's power over the time replaces the SNN's events
+                    from neuromap.energy.account import static_line
+
+                    ln = static_line(c, prof, power)
+                    v, vl, vh = (t - sn + x for t, sn, x in zip(bands["total"], bands["snn"],
+                                                                (ln.energy_j, ln.energy_low_j, ln.energy_high_j)))
+                elif what.startswith("stages"):
                     v, vl, vh = bands["total"]
                 else:
                     v, vl, vh = claim_sum(e, what)
@@ -165,7 +174,10 @@ def judge_claims(run_dir, profiles=SNN_PROFILES + ("cmos14nm",), *, counters: Co
                 group = {"snn": "snn", "andpool_switching": "andpool"}.get(what, "total")
                 note = _profile_note(e, group if not what.startswith("stages+static") else "total+static", scope)
                 reason = "; ".join(x for x in (_reason(e, group, div), note) if x)
-                if what.startswith("stages+static"):
+                if inside:
+                    reason = (f"chip power {prof.static.power.typical:g} W over the movement replaces the SNN's all-in "
+                              f"events (their 26 pJ holds static power at a busy benchmark's activity); " + reason)
+                elif what.startswith("stages+static"):
                     reason = f"static {_fmt_j(e.static_j[0] / div)} of {_fmt_j(v)}; " + reason
                 rows.append({"claim": claim, "scenario": scen, "scope": scope, "claimed_low_j": lo, "claimed_high_j": hi,
                              "claim_source": src, "profile": prof.name, "value_j": v, "value_low_j": vl,
