@@ -131,6 +131,19 @@ def test_every_shipped_profile_loads_with_sources():
             assert comp.energy.source and comp.energy.low <= comp.energy.typical <= comp.energy.high
         if p.static is not None:
             assert p.static.include is False          # static power is off by default
+            for v in (p.static.power, p.static.per_core):
+                assert v is None or (v.source and v.low <= v.typical <= v.high)
+        if p.timing is not None:
+            t = p.timing.step_time
+            assert t.source and 0 < t.low <= t.typical <= t.high <= 0.04   # busy at most one frame
+        assert p.mapping.cores >= 1 and (p.mapping.cores_source or p.name in ("paper-unit-prices", "cmos14nm"))
+        # a source says where it comes from: a publication with its year, a named file, or a derivation/estimate
+        for src in [c.energy.source for c in p.components] + ([p.timing.step_time.source] if p.timing else []):
+            assert any(k in src for k in ("20", "estimate", "derivation", "assumption", "sanafe", "paper", "as cmos14nm")), src
+    m = {n: load_profile(n).mapping for n in SHIPPED}
+    assert (m["truenorth"].cores, m["truenorth"].axons_per_core, m["truenorth"].timestep_s) == (16, 256, 0.001)
+    assert m["loihi1-andpool-neurons"].cores == 91 and m["loihi1-andpool-neurons"].fits
+    assert load_profile("truenorth").static.inside_unit_energies
     assert load_profile("loihi1").andpool_logic.profile == "cmos14nm"
     assert load_profile("paper-unit-prices").andpool_logic is None
 

@@ -77,3 +77,27 @@ def test_sensitivity_grows_with_activity(tmp_path):
     base = account(c, "loihi1")
     one = g[(g.spikes_per_movement == 1) & (g.i0_scale == 1.0)].iloc[0]
     assert one.ingestion_j_per_movement == pytest.approx(base.ingestion[0] / 3)
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.integers(0, 2 ** 32 - 1), st.integers(1, 4))
+def test_bands_are_ordered_for_any_activity(tmp_path_factory, seed, movements):
+    """For any activity, every profile's every stage and scenario has 0 <= low <= typical <= high."""
+    from neuromap.energy.profile import SHIPPED
+
+    rng = np.random.default_rng(seed)
+    T = int(rng.integers(3, 12))
+    s = rng.random((T, 4)) < 0.3
+    sp = rng.random((T, 6)) < 0.1
+    i0 = 100 * s.sum(axis=1) + rng.integers(0, 50, T)
+    d = write_run(tmp_path_factory.mktemp("h") / "r", s, i0, sp, movements=movements,
+                  events=i0 + rng.integers(0, 100, T))
+    c = collect(d)
+    for p in SHIPPED:
+        for scen in ("this-run", "paper-activity"):
+            _, bands = scenario_energy(c, p, scen, include_static=True)
+            for g, (t, lo, hi) in bands.items():
+                assert 0 <= lo <= t * (1 + 1e-12) and t <= hi * (1 + 1e-12), (p, scen, g, lo, t, hi)
