@@ -1,11 +1,19 @@
-"""Recording I/O: read speed of every format side by side, and bounded memory on a multi-GB file.
+"""Recording I/O: read speed of every format against its library alone, side by side, cold and
+warm; and bounded memory on a multi-GB file.
 
-**Read speed.** One recording, 2 M events on the CeleX-5's 1280x800 over 20 s (sorted uniform
-random timestamps, uniform coordinates), written once in every format; each file is then read
-end to end with ``neuromap.events.io.iter_chunks`` (1 M-event chunks: decode, validation, re-batching;
-AEDAT4/DAT/RAW through the sandboxed decoder process). Medians of 5 rounds, all in one run, printed
-as ``[io] ...`` lines in M events/s, with the file size and, where a library reads the same file
-in process, that library's own speed (so the cost of neuromap's sandbox and checks is visible).
+**Read speed.** One recording, ``NEUROMAP_BENCH_IO_EVENTS`` events (default 20 M) on the CeleX-5's
+1280x800 (sorted uniform random timestamps at 1 M events/s, uniform coordinates), written once in
+every format (npz both compressed, as neuromap writes it, and stored, as ``np.savez`` writes it;
+EVT3 encoded as a sensor does). For each format, in one run and interleaved round by round:
+``neuromap.events.io.iter_chunks`` (1 M-event chunks: decode, EVENT_DTYPE packing, validation;
+HDF5/AEDAT4/DAT/RAW through the sandboxed decoder process) and the library alone in process
+(``np.load`` of the four arrays, ``pyarrow.csv.read_csv``, ``h5py`` reading the four datasets,
+``aedat.Decoder``, ``expelliarmus.Wizard.read_chunk``, ``evt3.decode_file_batches``), each
+**cold** (the file's pages dropped from the page cache with ``posix_fadvise(DONTNEED)`` just
+before; only that file, so other users of the machine are not disturbed) and **warm** (read again
+at once). Medians of ``NEUROMAP_BENCH_IO_ROUNDS`` rounds (default 3), printed as ``[io] ...`` lines
+in M events/s with the ratio library time / neuromap time (1.0: as fast as the library; the target
+is >= 0.8, i.e. neuromap within 1.25x).
 
 **Bounded memory.** A 4 GB HDF5 recording (``events/{t,x,y,p}``, 13 bytes per event: 320 M events,
 320 s at 1 M events/s) is written chunk by chunk with ``neuromap.events.io.write_chunks``, then streamed in
@@ -21,6 +29,7 @@ Run: ``.venv/bin/python -m pytest benchmarks/test_bench_io.py --benchmark-only -
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -34,11 +43,12 @@ import pytest
 from neuromap.events import io
 from neuromap.events import EVENT_DTYPE, Recording
 
-N_EVENTS = 2_000_000
+N_EVENTS = int(os.environ.get("NEUROMAP_BENCH_IO_EVENTS", 20_000_000))
+ROUNDS = int(os.environ.get("NEUROMAP_BENCH_IO_ROUNDS", 3))
 SENSOR = (1280, 800)
-DURATION_US = 20_000_000
-FORMATS = (".npz", ".csv", ".h5", ".aedat4", ".dat", ".raw")
-RESULTS: dict[str, float] = {}
+DURATION_US = N_EVENTS          # 1 M events/s
+FORMATS = (".npz", ".npz(stored)", ".csv", ".h5", ".aedat4", ".dat", ".raw", ".raw(evt3)")
+RESULTS: dict[str, dict] = {}
 
 
 def _report(capsys, text: str) -> None:
@@ -57,9 +67,11 @@ def files():
     rec = Recording(ev, SENSOR, DURATION_US)
     d = Path(tempfile.mkdtemp(prefix="neuromap-bench-io-"))
     paths = {}
-    for ext in FORMATS:
+    for ext in (".npz", ".csv", ".h5", ".aedat4", ".dat", ".raw"):
         paths[ext] = d / f"rec{ext}"
         io.write_recording(rec, paths[ext])
+    paths[".npz(stored)"] = d / "rec_stored.npz"
+    np.savez(paths[".npz(stored)"], t=ev["t"], x=ev["x"], y=ev["y"], p=ev["p"], sensor_size=np.array(SENSOR))
     # EVT 3.0 is read-only in neuromap: encode the same events as a sensor does (a time-high word
     # for every 4096-us step), vectorised numpy, for the reader benchmark only
     paths[".raw(evt3)"] = d / "rec_evt3.raw"
@@ -90,69 +102,89 @@ def _write_evt3(path: Path, ev: np.ndarray) -> None:
     path.write_bytes(b"% evt 3.0\n% format EVT3;height=800;width=1280\n% end\n" + words.tobytes())
 
 
-def _read_all(path) -> int:
+def _neuromap(path) -> int:
     n = 0
     for c in io.iter_chunks(path, chunk_events=1_000_000):
         n += c.size
     return n
 
 
-@pytest.mark.benchmark(group="io: read 2M events, iter_chunks")
-@pytest.mark.parametrize("ext", FORMATS + (".raw(evt3)",))
-def test_read_speed(benchmark, files, ext, capsys):
+def _library(ext: str, p: Path) -> int:
+    """The same file decoded by the underlying library alone, in this process."""
+    if ext.startswith(".npz"):
+        with np.load(p) as z:
+            return [z[k] for k in "txyp"][0].size
+    if ext == ".csv":
+        from pyarrow import csv as pacsv
+
+        return pacsv.read_csv(p, read_options=pacsv.ReadOptions(skip_rows=1)).num_rows
+    if ext == ".h5":
+        import h5py
+
+        with h5py.File(p) as f:
+            return [f[f"events/{k}"][:] for k in "txyp"][0].size
+    if ext == ".aedat4":
+        import aedat
+
+        return sum(len(pk["events"]) for pk in aedat.Decoder(str(p)) if "events" in pk)
+    if ext in (".dat", ".raw"):
+        from expelliarmus import Wizard
+
+        w = Wizard(encoding="dat" if ext == ".dat" else "evt2", fpath=p, chunk_size=1_000_000, buff_size=1 << 20)
+        return sum(len(a) for a in w.read_chunk())
+    import evt3
+
+    return sum(len(b) for b in evt3.decode_file_batches(str(p)))
+
+
+LIBRARY = {".npz": "np.load", ".npz(stored)": "np.load", ".csv": "pyarrow.csv", ".h5": "h5py",
+           ".aedat4": "aedat", ".dat": "expelliarmus", ".raw": "expelliarmus", ".raw(evt3)": "evt3"}
+
+
+def _drop_cache(p: Path) -> None:
+    fd = os.open(p, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+        os.posix_fadvise(fd, 0, 0, os.POSIX_FADV_DONTNEED)
+    finally:
+        os.close(fd)
+
+
+def _timed(fn, *args) -> float:
+    t0 = time.perf_counter()
+    n = fn(*args)
+    dt = time.perf_counter() - t0
+    assert n == N_EVENTS
+    return dt
+
+
+@pytest.mark.benchmark(group="io: read, neuromap vs the library alone (cold and warm)")
+@pytest.mark.parametrize("ext", FORMATS)
+def test_read_speed_against_library(benchmark, files, ext, capsys):
     rec, paths = files
     p = paths[ext]
-    n = benchmark.pedantic(_read_all, args=(p,), rounds=5, iterations=1, warmup_rounds=1)
-    assert n == N_EVENTS
     first = next(io.iter_chunks(p, chunk_events=1000))
     np.testing.assert_array_equal(first, rec.events[:1000])
-    med = benchmark.stats.stats.median
-    RESULTS[ext] = N_EVENTS / med / 1e6
-    benchmark.extra_info["Mevents_per_s"] = RESULTS[ext]
-    lib = _library_speed(ext, p)
-    line = (f"{ext:<11} {RESULTS[ext]:7.1f} M events/s with neuromap.io.iter_chunks "
-            f"(median {med * 1e3:.0f} ms, file {p.stat().st_size / 1e6:.1f} MB)")
-    if lib is not None:
-        benchmark.extra_info["library_Mevents_per_s"] = lib[1]
-        line += f"; {lib[0]} alone, in process: {lib[1]:.1f} M events/s"
-    _report(capsys, line)
+    _neuromap(p)                     # numba kernels compiled/loaded, decoder process started
+    times = {k: [] for k in ("nm_cold", "lib_cold", "nm_warm", "lib_warm")}
 
+    def one_round():
+        for who, fn, args in (("nm", _neuromap, (p,)), ("lib", _library, (ext, p))):
+            _drop_cache(p)
+            times[f"{who}_cold"].append(_timed(fn, *args))
+            times[f"{who}_warm"].append(_timed(fn, *args))
 
-def _library_speed(ext: str, p: Path):
-    """Median of 3 decodes of the same file by the underlying library, in this process."""
-    def once():
-        if ext == ".h5":
-            import h5py
-
-            with h5py.File(p) as f:
-                return [f[f"events/{k}"][:] for k in "txyp"][0].size
-        if ext == ".aedat4":
-            import aedat
-
-            return sum(len(pk["events"]) for pk in aedat.Decoder(str(p)) if "events" in pk)
-        if ext in (".dat", ".raw"):
-            from expelliarmus import Wizard
-
-            w = Wizard(encoding="dat" if ext == ".dat" else "evt2", fpath=p, chunk_size=1_000_000,
-                       buff_size=1 << 20)
-            return sum(len(a) for a in w.read_chunk())
-        if ext == ".raw(evt3)":
-            import evt3
-
-            return sum(len(b) for b in evt3.decode_file_batches(str(p)))
-        return None
-
-    names = {".h5": "h5py", ".aedat4": "aedat", ".dat": "expelliarmus", ".raw": "expelliarmus",
-             ".raw(evt3)": "evt3"}
-    if ext not in names:
-        return None
-    times = []
-    for _ in range(3):
-        t0 = time.perf_counter()
-        n = once()
-        times.append(time.perf_counter() - t0)
-    assert n == N_EVENTS
-    return names[ext], N_EVENTS / float(np.median(times)) / 1e6
+    benchmark.pedantic(one_round, rounds=ROUNDS, iterations=1)
+    med = {k: float(np.median(v)) for k, v in times.items()}
+    speed = {k: N_EVENTS / v / 1e6 for k, v in med.items()}
+    ratio = {c: med[f"lib_{c}"] / med[f"nm_{c}"] for c in ("cold", "warm")}
+    RESULTS[ext] = {"speed": speed, "ratio": ratio}
+    benchmark.extra_info.update({f"{k}_Mev_s": v for k, v in speed.items()})
+    benchmark.extra_info.update({f"ratio_{k}": v for k, v in ratio.items()})
+    _report(capsys, f"{ext:<12} {p.stat().st_size / 1e6:7.0f} MB  neuromap cold {speed['nm_cold']:6.1f} warm "
+                    f"{speed['nm_warm']:6.1f} M ev/s | {LIBRARY[ext]:<12} cold {speed['lib_cold']:6.1f} warm "
+                    f"{speed['lib_warm']:6.1f} | library/neuromap time: cold {ratio['cold']:.2f}, warm "
+                    f"{ratio['warm']:.2f} (target >= 0.80)")
 
 
 # ------------------------------------------------------------------------- bounded memory

@@ -84,8 +84,10 @@ HEAD_BYTES = 4096
 class Source:
     """An opened recording file, before validation (what a format's ``open`` returns).
 
-    ``chunks(n)`` yields EVENT_DTYPE arrays in file order (any sizes); the registry validates,
-    shifts and re-batches them. ``quick()`` may return a dict with ``n_events``, ``t_first`` and
+    ``chunks(n)`` yields EVENT_DTYPE arrays in file order (any sizes), or tuples of four 1-D integer
+    columns ``(t, x, y, p)`` (which may be views of a buffer the reader reuses once the next chunk
+    is asked for: the registry packs them into EVENT_DTYPE and validates them in one pass); the
+    registry validates, shifts and re-batches them. ``quick()`` may return a dict with ``n_events``, ``t_first`` and
     ``t_last`` read cheaply (headers, dataset shapes, first/last element); None means "stream it".
     ``close()`` releases what ``open`` acquired (a decoder process, a file handle).
     """
@@ -276,10 +278,11 @@ def _scan_extent(src: Source, path) -> tuple[int, int, int]:
     with reworded(path, src.format):
         try:
             for raw in src.chunks(DEFAULT_CHUNK_EVENTS):
-                if raw.size:
-                    mx = max(mx, int(raw["x"].max()))
-                    my = max(my, int(raw["y"].max()))
-                    n += raw.size
+                x, y = (raw[1], raw[2]) if isinstance(raw, tuple) else (raw["x"], raw["y"])
+                if len(x):
+                    mx = max(mx, int(x.max()))
+                    my = max(my, int(y.max()))
+                    n += len(x)
         finally:
             src.close()
     return mx, my, n
@@ -370,23 +373,27 @@ class EventStream:
         try:
             with reworded(path, self.format):
                 for raw in src.chunks(n):
-                    if raw.dtype != EVENT_DTYPE:
+                    cols = raw if isinstance(raw, tuple) else None
+                    if cols is None and raw.dtype != EVENT_DTYPE:
                         raise UserError(f"{path}: internal: reader returned dtype {raw.dtype}")
-                    if not raw.size:
+                    size = len(cols[0]) if cols is not None else raw.size
+                    if not size:
                         continue
-                    t = raw["t"]
                     if last_t is None:
-                        first = int(t[0])
+                        first = int(cols[0][0] if cols is not None else raw["t"][0])
                         if first > 0 and (self.t0 == "first" or (src.duration_us is None and first >= EPOCH_SHIFT_US)):
                             shift = first
                             self.meta["t_origin_us"] = shift
                             if self.duration_us is not None:
                                 self.duration_us -= shift
-                    if shift:
-                        raw = raw.copy()
-                        raw["t"] -= shift
-                        t = raw["t"]
-                    _check_chunk(raw, self.n_events, last_t, W, H, path, src.max_gap_us)
+                    if cols is not None:   # columns (views the reader may reuse): pack + check in one pass
+                        raw = _pack_checked(cols, self.n_events, last_t, W, H, path, src.max_gap_us, shift)
+                    else:
+                        if shift:
+                            raw = raw.copy()
+                            raw["t"] -= shift
+                        _check_chunk(raw, self.n_events, last_t, W, H, path, src.max_gap_us)
+                    t = raw["t"]
                     if int(t[-1]) >= MAX_SPAN_US:   # sorted: t[-1] is the latest
                         j = int(np.searchsorted(t, MAX_SPAN_US))
                         raise _span_error(path, self.n_events + j, int(t[j]) + shift)
@@ -418,6 +425,60 @@ class EventStream:
 
 
 _CHUNK_OK = []   # [kernel or None], compiled on first use (numba's import and compile cost ~1 s)
+_PACK_OK = []
+
+
+def _pack_kernel():
+    """A numba kernel that writes four integer columns into an EVENT_DTYPE array and validates
+    them in the same pass (t - shift >= 0 and non-decreasing, x < W, y < H, p in {-1, 0, 1} with
+    -1 stored as 0, gaps below max_gap); False on the first problem (the caller then says what)."""
+    if not _PACK_OK:
+        try:
+            import numba as nb
+
+            @nb.njit(cache=True, nogil=True)
+            def pack(t, x, y, p, out, shift, last_t, W, H, max_gap):  # pragma: no cover - compiled
+                prev = last_t
+                for i in range(t.shape[0]):
+                    ti = np.int64(t[i]) - shift
+                    xi = np.int64(x[i])
+                    yi = np.int64(y[i])
+                    pi = np.int64(p[i])
+                    if ti < 0 or ti < prev or xi < 0 or xi >= W or yi < 0 or yi >= H or pi < -1 or pi > 1:
+                        return False
+                    if max_gap > 0 and (i > 0 or last_t >= 0) and ti - prev >= max_gap:
+                        return False
+                    e = out[i]
+                    e.t = ti
+                    e.x = xi
+                    e.y = yi
+                    e.p = 1 if pi == 1 else 0
+                    prev = ti
+                return True
+
+            _PACK_OK.append(pack)
+        except ImportError:  # pragma: no cover
+            _PACK_OK.append(None)
+    return _PACK_OK[0]
+
+
+def _pack_checked(cols, offset: int, last_t, W: int, H: int, path, max_gap, shift: int) -> np.ndarray:
+    """EVENT_DTYPE array of integer columns ``(t, x, y, p)``, validated; any problem is reported by
+    :func:`to_events` / :func:`_check_chunk` with their messages."""
+    t, x, y, p = cols
+    kernel = _pack_kernel()
+    # (uint64 timestamps of 2**63 or more wrap negative in the kernel and are refused, as to_events does)
+    if (kernel is not None and all(getattr(a, "dtype", None) is not None and a.dtype.kind in "iu" and a.ndim == 1
+                                   for a in cols) and len({a.shape[0] for a in cols}) == 1):
+        out = np.empty(t.shape[0], EVENT_DTYPE)
+        if kernel(t, x, y, p, out, int(shift), -1 if last_t is None else int(last_t), int(W), int(H),
+                  int(max_gap or 0)):
+            return out
+    out = to_events(t, x, y, p, source=str(path))
+    if shift:
+        out["t"] -= shift
+    _check_chunk(out, offset, last_t, W, H, path, max_gap)
+    return out
 
 
 def _chunk_kernel():

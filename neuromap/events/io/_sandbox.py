@@ -6,7 +6,7 @@ Why: on damaged files these libraries can abort the interpreter or loop forever 
 * a **zygote** (``python -c "...zygote_main(fd)"``, started once per neuromap process, on first
   use) imports numpy and the decoders and then only forks workers on request;
 * a **worker** serves any number of files over a socket, and hands the decoded events over in
-  a shared-memory file (two 16 MB slots, a memfd; the socket carries only their slot numbers);
+  a shared-memory file (three 16 MB slots, a memfd; the socket carries only their slot numbers);
   a worker that is not needed any more is
   kept for reuse (at most :data:`MAX_IDLE`), one that crashed, stalled or was abandoned mid-file is
   killed and replaced (one fork, tens of ms);
@@ -14,7 +14,9 @@ Why: on damaged files these libraries can abort the interpreter or loop forever 
   ``NEUROMAP_DECODER_TIMEOUT_S``); a decoder that makes no progress for that long is killed and the
   file reported as damaged.
 
-Use :func:`stream`: it yields header dicts and EVENT_DTYPE arrays, and raises UserError.
+Use :func:`stream`: it yields header dicts, EVENT_DTYPE arrays and ``(t, x, y, p)`` column tuples
+(views of a shared-memory slot, valid until the next item is asked for: the registry packs and
+validates them at once), and raises UserError.
 """
 from __future__ import annotations
 
@@ -42,9 +44,10 @@ TIMEOUT_S = float(os.environ.get("NEUROMAP_DECODER_TIMEOUT_S", "120"))
 ZYGOTE_START_TIMEOUT_S = 120.0
 #: Idle workers kept for reuse.
 MAX_IDLE = 2
-#: Shared-memory transfer: two slots of this many bytes (1.29 M events each).
+#: Shared-memory transfer: three slots of this many bytes (1.29 M events each), so that the worker
+#: decodes into one while the parent packs another.
 SLOT_BYTES = 16 << 20
-N_SLOTS = 2
+N_SLOTS = 3
 
 _lock = threading.Lock()
 _idle: list["_Worker"] = []
@@ -231,7 +234,20 @@ def stream(kind: str, path, chunk_events: int, *, source: str, label: str) -> It
             items = []
             try:
                 for tag, payload in _records(buf):
-                    if tag == b"S":
+                    if tag == b"K":   # the decoder's columns in a slot: views, freed when the consumer is done
+                        msg = json.loads(bytes(payload).decode())
+                        slot, count = int(msg["slot"]), int(msg["n"])
+                        dts = [np.dtype(d) for d in msg["dtypes"]]
+                        if (w.shm is None or not 0 <= slot < N_SLOTS or len(dts) != 4
+                                or count * sum(d.itemsize for d in dts) > SLOT_BYTES
+                                or any(d.kind not in "iub" for d in dts)):
+                            raise ValueError("bad shared-memory columns record")
+                        off, cols = slot * SLOT_BYTES, []
+                        for d in dts:
+                            cols.append(np.frombuffer(w.shm, dtype=d, count=count, offset=off))
+                            off += count * d.itemsize
+                        items.append((tuple(cols), slot))
+                    elif tag == b"S":
                         slot, count = struct.unpack("<BQ", payload)
                         if w.shm is None or slot >= N_SLOTS or count * EVENT_DTYPE.itemsize > SLOT_BYTES:
                             raise ValueError("bad shared-memory record")
@@ -252,6 +268,16 @@ def stream(kind: str, path, chunk_events: int, *, source: str, label: str) -> It
             except ValueError as exc:
                 raise UserError(f"{source}: internal: unreadable message from the decoder ({exc})") from None
             for item in items:
+                if isinstance(item, tuple) and len(item) == 2 and isinstance(item[0], tuple):
+                    cols, slot = item
+                    yield cols          # valid until the consumer asks for the next item
+                    del cols
+                    try:
+                        w.conn.send_bytes(b"A" + bytes([slot]))
+                    except (OSError, EOFError):
+                        raise UserError(f"{source}: the {label} decoder crashed on this file; the file is "
+                                        f"damaged or not a valid {label} file") from None
+                    continue
                 if isinstance(item, dict):
                     if "user_error" in item:
                         raise UserError(item["user_error"])

@@ -13,7 +13,10 @@ costs one fork (tens of ms) instead of an interpreter start (seconds), and nothi
 program (its ``__main__``) is re-imported.
 
 Protocol (see :func:`serve`): the parent sends a JSON request; the worker answers with records:
-``b"S"`` (events in a shared-memory slot), ``b"C"`` + raw EVENT_DTYPE bytes, or ``b"J"`` + json
+``b"K"`` (the decoder's own four columns, as it produced them, in a shared-memory slot: the
+parent packs them into EVENT_DTYPE and validates them in one pass straight out of the slot, while
+the worker decodes the next batch into another slot), ``b"S"`` (EVENT_DTYPE events in a slot),
+``b"C"`` + raw EVENT_DTYPE bytes, or ``b"J"`` + json
 (a header dict, then ``{"end": true}`` or ``{"error": "..."}``), then waits for the next request.
 """
 from __future__ import annotations
@@ -134,6 +137,25 @@ def serve(conn, shm_fd=None) -> None:
         try:
             decoder = _DECODERS[kind]
             for item in _batched(decoder(path, max(64, chunk)), max(64, chunk)):
+                if isinstance(item, tuple):   # columns: into a slot as they are, or packed here if small
+                    nbytes = sum(a.dtype.itemsize for a in item) * len(item[0])
+                    if shm is not None and SHM_MIN_BYTES <= nbytes <= SLOT_BYTES:
+                        while not free:
+                            out.flush()
+                            ack = conn.recv_bytes()
+                            if ack[:1] == b"A":
+                                free.append(ack[1])
+                        slot = free.pop(0)
+                        off, dts = slot * SLOT_BYTES, []
+                        for a in item:
+                            dst = np.frombuffer(shm, dtype=a.dtype, count=len(a), offset=off)
+                            np.copyto(dst, a)
+                            dts.append(a.dtype.str)
+                            off += a.nbytes if a.flags.c_contiguous else len(a) * a.dtype.itemsize
+                        out.add(b"K", json.dumps({"slot": slot, "n": len(item[0]), "dtypes": dts}).encode())
+                        out.flush()
+                        continue
+                    item = _to_events(*item)
                 if not isinstance(item, np.ndarray):
                     out.add(b"J", json.dumps(item).encode())
                     continue
@@ -229,11 +251,49 @@ def _describe(exc: BaseException) -> str:
     return (f"{name}: {text[:200]}" if text else name)
 
 
+def _cat(parts):
+    if len(parts) == 1:
+        return parts[0]
+    if isinstance(parts[0], tuple):
+        return tuple(np.concatenate([p[i] for p in parts]) for i in range(4))
+    return np.concatenate(parts)
+
+
+def _cut(item, a: int, b: int):
+    return tuple(c[a:b] for c in item) if isinstance(item, tuple) else item[a:b]
+
+
+def _size(item) -> int:
+    return len(item[0]) if isinstance(item, tuple) else item.size
+
+
 def _batched(items, n: int):
-    """Pass dicts through; re-cut event arrays into arrays of exactly ``n`` events (the last one
-    shorter), so that the parent's re-batching has nothing left to copy."""
+    """Pass dicts through; re-cut event arrays (or ``(t, x, y, p)`` column tuples) into pieces of
+    exactly ``n`` events (the last one shorter), so that the parent's re-batching has nothing left
+    to copy."""
     pending, size = [], 0
     for item in items:
+        if isinstance(item, tuple):
+            if pending and not isinstance(pending[0], tuple) or (pending and
+                                                                 [c.dtype for c in pending[0]] != [c.dtype for c in item]):
+                yield _cat(pending)
+                pending, size = [], 0
+            if not _size(item):
+                continue
+            pending.append(item)
+            size += _size(item)
+            if size >= n:
+                buf = _cat(pending)
+                k = 0
+                while size - k >= n:
+                    yield _cut(buf, k, k + n)
+                    k += n
+                pending = [_cut(buf, k, size)] if size > k else []
+                size -= k
+            continue
+        if pending and isinstance(pending[0], tuple):
+            yield _cat(pending)
+            pending, size = [], 0
         if not isinstance(item, np.ndarray):
             if pending:
                 yield np.concatenate(pending) if len(pending) > 1 else pending[0]
@@ -253,7 +313,7 @@ def _batched(items, n: int):
             pending = [buf[k:]] if buf.size > k else []
             size = buf.size - k
     if pending:
-        yield np.concatenate(pending) if len(pending) > 1 else pending[0]
+        yield _cat(pending)
 
 
 def _to_events(t, x, y, p) -> np.ndarray:
@@ -284,7 +344,7 @@ def _decode_aedat4(path: str, chunk: int):
         if ev is None or not len(ev):
             continue
         pol = "on" if "on" in ev.dtype.names else "p"
-        yield _to_events(ev["t"], ev["x"], ev["y"], ev[pol])
+        yield (ev["t"], ev["x"], ev["y"], ev[pol])
 
 
 def _decode_prophesee(encoding: str):
@@ -293,7 +353,7 @@ def _decode_prophesee(encoding: str):
             raise RuntimeError("the 'expelliarmus' package is not installed (pip install expelliarmus)")
         wizard = _Wizard(encoding=encoding, fpath=path, chunk_size=int(chunk), buff_size=EXPELLIARMUS_BUFFER)
         for arr in wizard.read_chunk():
-            yield _to_events(arr["t"], arr["x"], arr["y"], arr["p"])
+            yield (arr["t"], arr["x"], arr["y"], arr["p"])
         if not wizard.cargo.events_info.finished:
             # read_chunk() stops without a word when the C decoder reports an error
             raise ValueError(f"the {encoding.upper()} decoder stopped before the end of the file "
@@ -329,7 +389,7 @@ def _decode_evt3(path: str, chunk: int):
     batch_bytes = max(1 << 16, min(64 << 20, int(chunk) * 2))
     for b in _evt3.decode_file_batches(path, batch_bytes=batch_bytes):
         if len(b):
-            yield _to_events(b.t, b.x, b.y, b.p)
+            yield (np.asarray(b.t), np.asarray(b.x), np.asarray(b.y), np.asarray(b.p))
 
 
 def _decode_hdf5(path: str, chunk: int):

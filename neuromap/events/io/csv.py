@@ -3,7 +3,11 @@
 An optional first comment line ``# sensor_size=W,H duration_us=D events=N`` carries the geometry,
 the duration and the event count (so that a file cut at a line end is caught); without it the
 sensor is taken to be the CeleX-5's 1280x800. Columns may come in any order; other columns
-are ignored. Read with pandas' C parser, ``chunksize`` rows at a time.
+are ignored. Read with pyarrow's streaming CSV reader (``pyarrow.csv.open_csv``, 16 MB blocks
+parsed on all cores, int64 columns packed and validated by the registry in one pass); a file it
+does not read plainly (comment lines after the first, spaces, floats, empty values, extra
+quoting) is read with pandas' C parser, ``chunksize`` rows at a time, from the first row pyarrow
+could not read, so that errors name the row.
 """
 from __future__ import annotations
 
@@ -52,7 +56,63 @@ def _reader(path: Path, n: int):
         raise UserError(f"{path}: empty CSV file (expected header t,x,y,p)") from None
 
 
-def _chunks(path: Path, n: int):
+#: pyarrow's CSV reader block (bytes): about 1 M rows of neuromap's CSV.
+ARROW_BLOCK = 16 << 20
+
+
+def _arrow_chunks(path: Path, skip_rows: int, state: dict):
+    """Fast path: pyarrow's streaming CSV reader (multi-threaded parse, int64 columns), yielding
+    ``(t, x, y, p)`` column tuples. Raises ``_Fallback`` on anything it does not read plainly
+    (comment lines, spaces, floats, empty values, other header names): the pandas reader then
+    re-reads the file and says what is wrong, with the row."""
+    import pyarrow as pa
+    from pyarrow import csv as pacsv
+
+    try:
+        reader = pacsv.open_csv(
+            path, read_options=pacsv.ReadOptions(skip_rows=skip_rows, block_size=ARROW_BLOCK, use_threads=True),
+            parse_options=pacsv.ParseOptions(newlines_in_values=False),
+            convert_options=pacsv.ConvertOptions(column_types={c: pa.int64() for c in FIELDS},
+                                                 include_columns=list(FIELDS), strings_can_be_null=False))
+    except (pa.ArrowInvalid, pa.ArrowKeyError, KeyError, ValueError, OSError) as exc:
+        raise _Fallback(str(exc)) from None
+    with reader:
+        while True:
+            try:
+                batch = reader.read_next_batch()
+            except StopIteration:
+                return
+            except (pa.ArrowInvalid, pa.ArrowKeyError, ValueError, OSError) as exc:
+                raise _Fallback(str(exc)) from None
+            if batch.num_rows == 0:
+                continue
+            cols = []
+            for c in FIELDS:
+                a = batch.column(c)
+                if a.null_count:
+                    raise _Fallback("empty value")
+                cols.append(a.to_numpy(zero_copy_only=True))
+            yield tuple(cols)
+            state["rows"] += batch.num_rows
+
+
+class _Fallback(Exception):
+    pass
+
+
+def _chunks(path: Path, n: int, skip_rows: int = 0):
+    """Rows of the CSV: pyarrow's reader where it can, pandas (and its messages) from the first
+    row pyarrow could not read plainly."""
+    state = {"rows": 0}
+    try:
+        yield from _arrow_chunks(path, skip_rows, state)
+        return
+    except _Fallback:
+        pass
+    yield from _pandas_chunks(path, n, skip=state["rows"])
+
+
+def _pandas_chunks(path: Path, n: int, skip: int = 0):
     row = 0
     try:
         reader = _reader(path, n)
@@ -87,7 +147,9 @@ def _chunks(path: Path, n: int):
                     elif a.dtype.kind == "u" and a.size and int(a.max()) > 2 ** 62:
                         raise UserError(f"{path}: value out of range in column {c}")
                     cols.append(a)
-                yield to_events(*cols, source=f"{path} (rows {row + 1}..{row + len(df)})")
+                if row + len(df) > skip:
+                    k = max(skip - row, 0)
+                    yield to_events(*(a[k:] for a in cols), source=f"{path} (rows {row + k + 1}..{row + len(df)})")
                 row += len(df)
     except pd.errors.EmptyDataError:
         raise UserError(f"{path}: empty CSV file (expected header t,x,y,p)") from None
@@ -103,7 +165,8 @@ def open_csv(path: Path) -> Source:
         sensor, from_file = (int(m.group(1)), int(m.group(2))), True
         duration = int(m.group(3)) if m.group(3) else None
     count = int(m.group(4)) if m and m.group(4) else None
-    return Source("csv", path, sensor, lambda n: _chunks(path, n), sensor_from_file=from_file,
+    skip = 1 if first.lstrip().startswith("#") else 0
+    return Source("csv", path, sensor, lambda n: _chunks(path, n, skip), sensor_from_file=from_file,
                   duration_us=duration, meta={"source": str(path)}, n_events_stored=count)
 
 

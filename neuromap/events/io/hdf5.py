@@ -147,6 +147,16 @@ class _Layout:
     def datasets(self):
         return [self.table] if self.table is not None else list(self.columns.values())
 
+    def raw_columns(self, i0: int, i1: int) -> tuple:
+        """Rows ``i0:i1`` as the file stores them: ``(t, x, y, p)`` arrays (no conversion)."""
+        try:
+            if self.table is not None:
+                rows = self.table[i0:i1]
+                return tuple(rows[k] for k in FIELDS)
+            return tuple(self.columns[k][i0:i1] for k in FIELDS)
+        except OSError as exc:
+            raise UserError(f"{self.path}: cannot read the events ({_read_problem(self, exc)})") from None
+
     def read(self, i0: int, i1: int) -> np.ndarray:
         try:
             if self.table is not None:
@@ -217,7 +227,11 @@ def decode(path: str, chunk: int):
             info["t_last"] = int(lay.read(lay.n - 1, lay.n)["t"][0])
         yield info
         for i0 in range(0, lay.n, chunk):
-            yield lay.read(i0, min(lay.n, i0 + chunk))
+            cols = lay.raw_columns(i0, min(lay.n, i0 + chunk))
+            if all(c.dtype.kind in "iu" for c in cols):
+                yield cols                    # packed and checked by the parent, out of shared memory
+            else:
+                yield lay.read(i0, min(lay.n, i0 + chunk))   # floats etc.: make_events' checks
 
 
 def open_hdf5(path: Path) -> Source:

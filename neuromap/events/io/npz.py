@@ -7,7 +7,9 @@ any size is read in bounded memory; :func:`numpy.load` is not used for the event
 it inflates a whole member at once. Without ``sensor_size`` the sensor is taken from the events
 (:class:`neuromap.events.io.EventStream`). Before anything is inflated, each member's npy header
 must agree with the size the zip directory gives it, and no member may claim to inflate more than
-:data:`MAX_RATIO`:1 (a zip bomb).
+:data:`MAX_RATIO`:1 (a zip bomb). Stored (uncompressed, ``np.savez``) members are memory-mapped
+and read without copying through zipfile (their CRC is then not checked: the events are validated
+as always); compressed members are inflated ``chunk`` elements at a time, CRC checked.
 """
 from __future__ import annotations
 
@@ -58,6 +60,9 @@ class _Member:
             raise UserError(f"{path}: array {name!r} must hold numbers, got dtype {dtype}")
         self.shape, self.dtype = shape, dtype
         self.path = path
+        self.stored = info.compress_type == zipfile.ZIP_STORED and not fortran
+        self.info = info
+        self.data_offset = None   # absolute file offset of the data of a stored member (for mmap)
         # the npy header's shape must match what the zip directory says the member holds
         claimed = int(np.prod(shape, dtype=object)) * dtype.itemsize
         held = info.file_size - self.f.tell()
@@ -65,6 +70,31 @@ class _Member:
             self.f.close()
             raise UserError(f"{path}: array {name!r} claims shape {tuple(shape)} ({claimed:,} bytes) but its member "
                             f"holds {held:,} bytes: the file is damaged")
+
+    def map_at(self, fileobj, header_len: int) -> None:
+        """Locate a stored member's data in the file, for :meth:`view` (memory-mapped reading)."""
+        fileobj.seek(self.info.header_offset)
+        local = fileobj.read(30)
+        if len(local) != 30 or local[:4] != b"PK\x03\x04":
+            raise UserError(f"{self.path}: member {self.name}.npy has a damaged local header")
+        n_name, n_extra = int.from_bytes(local[26:28], "little"), int.from_bytes(local[28:30], "little")
+        self.data_offset = self.info.header_offset + 30 + n_name + n_extra + header_len
+        self.pos = 0
+
+    def view(self, mm_file, n: int) -> np.ndarray:
+        """The next ``n`` elements of a stored member, memory-mapped (no copy; valid while used)."""
+        import mmap
+
+        size = self.dtype.itemsize
+        start = self.data_offset + self.pos * size
+        a = start - start % mmap.ALLOCATIONGRANULARITY
+        m = mmap.mmap(mm_file.fileno(), start - a + n * size, access=mmap.ACCESS_READ, offset=a)
+        try:
+            m.madvise(mmap.MADV_SEQUENTIAL)
+        except (AttributeError, OSError):  # pragma: no cover
+            pass
+        self.pos += n
+        return np.frombuffer(m, dtype=self.dtype, count=n, offset=start - a)
 
     def read(self, n: int) -> np.ndarray:
         want = n * self.dtype.itemsize
@@ -155,19 +185,28 @@ def open_npz(path: Path) -> Source:
     def chunks(n: int):
         with zipfile.ZipFile(path) as zf:
             members = _open_members(zf, path)
+            raw = None
             try:
                 total = members[0].shape[0]
+                mapped = all(m.stored for m in members) and total > 0
+                if mapped:   # stored (uncompressed) members: memory-mapped, not copied through zipfile
+                    raw = open(path, "rb")
+                    for m in members:
+                        m.map_at(raw, m.f.tell())
                 done = 0
                 while done < total:
                     k = min(n, total - done)
-                    cols = [m.read(k) for m in members]
-                    yield to_events(*cols, source=str(path))
+                    cols = tuple(m.view(raw, k) if mapped else m.read(k) for m in members)
+                    yield cols      # integer columns are packed and checked by the registry in one pass
                     done += k
-                for m in members:
-                    m.finish()
+                if not mapped:
+                    for m in members:
+                        m.finish()
             finally:
                 for m in members:
                     m.close()
+                if raw is not None:
+                    raw.close()
 
     def quick():
         with zipfile.ZipFile(path) as zf:
