@@ -4,7 +4,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 DEMO_OUT ?= reports
 
-.PHONY: setup demo test bench clean
+.PHONY: setup demo test bench fuzz clean
 
 setup:
 	./scripts/setup.sh
@@ -14,6 +14,12 @@ demo: setup
 
 test: setup
 	$(PY) -m pytest -q tests
+
+# a fuzzing campaign over every reader and the model/profile loaders (minutes; not in `make test`):
+# prints the inputs tried and any crash (kept in fuzz-crashes/); FUZZ_MINUTES=5 by default
+FUZZ_MINUTES ?= 5
+fuzz: setup
+	$(PY) scripts/fuzz.py --minutes $(FUZZ_MINUTES)
 
 bench: setup
 	$(PY) -m pytest -q benchmarks --benchmark-only --benchmark-columns=min,median,max,rounds

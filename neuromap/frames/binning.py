@@ -9,7 +9,9 @@ window :math:`\Delta` (``window_us``) and a region of interest :math:`(x_0, y_0,
     \qquad 0 \le k < K,\ 0 \le x < w,\ 0 \le y < h
 
 so frame k covers ``[k*window_us, (k+1)*window_us)`` measured from t = 0 of the recording (not
-from its first event), polarities are merged, events outside the region or outside the K frames
+from its first event; to frame from the first event, read the recording with ``t0="first"``,
+``--t0 first`` on the command line, which shifts every timestamp so that the first event is at
+0), polarities are merged, events outside the region or outside the K frames
 are dropped, and K defaults to ``t_last // window_us + 1`` (0 for no events).
 
 How it is fast: the per-event work is a numba kernel that reads each event record once, keeps

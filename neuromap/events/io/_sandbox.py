@@ -237,9 +237,20 @@ def stream(kind: str, path, chunk_events: int, *, source: str, label: str) -> It
                     if tag == b"K":   # the decoder's columns in a slot: views, freed when the consumer is done
                         msg = json.loads(bytes(payload).decode())
                         slot, count = int(msg["slot"]), int(msg["n"])
+                        if w.shm is None or not 0 <= slot < N_SLOTS:
+                            raise ValueError("bad shared-memory columns record")
+                        if "struct" in msg:      # the decoder's own records: fields are strided views
+                            st = np.dtype(msg["struct"])
+                            if count * st.itemsize > SLOT_BYTES or len(msg["fields"]) != 4:
+                                raise ValueError("bad shared-memory struct record")
+                            rows = np.frombuffer(w.shm, dtype=st, count=count, offset=slot * SLOT_BYTES)
+                            cols = [rows[f] for f in msg["fields"]]
+                            if any(c.dtype.kind not in "iub" for c in cols):
+                                raise ValueError("bad shared-memory struct record")
+                            items.append((tuple(cols), slot))
+                            continue
                         dts = [np.dtype(d) for d in msg["dtypes"]]
-                        if (w.shm is None or not 0 <= slot < N_SLOTS or len(dts) != 4
-                                or count * sum(d.itemsize for d in dts) > SLOT_BYTES
+                        if (len(dts) != 4 or count * sum(d.itemsize for d in dts) > SLOT_BYTES
                                 or any(d.kind not in "iub" for d in dts)):
                             raise ValueError("bad shared-memory columns record")
                         off, cols = slot * SLOT_BYTES, []

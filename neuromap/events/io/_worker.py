@@ -134,9 +134,18 @@ def serve(conn, shm_fd=None) -> None:
         except (ValueError, KeyError, TypeError):
             continue
         out = _Out(conn)
+        filler = _Filler(conn, out, shm, free, max(64, chunk)) if shm is not None else None
         try:
             decoder = _DECODERS[kind]
             for item in _batched(decoder(path, max(64, chunk)), max(64, chunk)):
+                if isinstance(item, Struct):
+                    if filler is not None:
+                        filler.add(item)
+                        continue
+                    a = item.arr
+                    item = tuple(a[nm] for nm in item.names)
+                elif filler is not None:
+                    filler.flush()
                 if isinstance(item, tuple):   # columns: into a slot as they are, or packed here if small
                     nbytes = sum(a.dtype.itemsize for a in item) * len(item[0])
                     if shm is not None and SHM_MIN_BYTES <= nbytes <= SLOT_BYTES:
@@ -173,6 +182,8 @@ def serve(conn, shm_fd=None) -> None:
                     out.flush()
                 else:
                     out.add(b"C", memoryview(item.view(np.uint8)))
+            if filler is not None:
+                filler.flush()
             out.add(b"J", b'{"end": true}')
             out.flush()
         except (KeyboardInterrupt, SystemExit):
@@ -198,6 +209,61 @@ def serve(conn, shm_fd=None) -> None:
                 out.flush()
             except Exception:
                 return
+
+
+class Struct:
+    """A decoder's own structured array and the names of its t, x, y, p fields: the worker copies
+    it into a shared-memory slot as it is (one contiguous copy, batches of exactly ``chunk``
+    events), and the parent packs the fields into EVENT_DTYPE straight out of the slot."""
+
+    __slots__ = ("arr", "names")
+
+    def __init__(self, arr: np.ndarray, names):
+        self.arr, self.names = arr, tuple(names)
+
+
+class _Filler:
+    """Fills shared-memory slots with Struct arrays (record ``b"K"`` with the dtype and names)."""
+
+    def __init__(self, conn, out, shm, free, chunk: int):
+        self.conn, self.out, self.shm, self.free, self.chunk = conn, out, shm, free, chunk
+        self.slot, self.n, self.dtype, self.names = None, 0, None, None
+
+    def _take_slot(self) -> int:
+        while not self.free:          # the parent frees slots as it packs them
+            self.out.flush()
+            ack = self.conn.recv_bytes()
+            if ack[:1] == b"A":
+                self.free.append(ack[1])
+        return self.free.pop(0)
+
+    def add(self, item: "Struct") -> None:
+        arr = np.ascontiguousarray(item.arr)
+        if self.slot is not None and (arr.dtype != self.dtype or item.names != self.names):
+            self.flush()
+        size = arr.dtype.itemsize
+        cap = min(self.chunk, SLOT_BYTES // size)
+        k = 0
+        while k < arr.size:
+            if self.slot is None:
+                self.slot, self.n, self.dtype, self.names = self._take_slot(), 0, arr.dtype, item.names
+            m = min(arr.size - k, cap - self.n)
+            off = self.slot * SLOT_BYTES + self.n * size
+            self.shm[off:off + m * size] = memoryview(arr[k:k + m].view(np.uint8))
+            self.n += m
+            k += m
+            if self.n >= cap:
+                self.flush()
+
+    def flush(self) -> None:
+        if self.slot is None:
+            return
+        names = list(self.names)
+        descr = {"names": list(self.dtype.names), "formats": [self.dtype[f].str for f in self.dtype.names],
+                 "offsets": [self.dtype.fields[f][1] for f in self.dtype.names], "itemsize": self.dtype.itemsize}
+        self.out.add(b"K", json.dumps({"slot": self.slot, "n": self.n, "struct": descr, "fields": names}).encode())
+        self.out.flush()
+        self.slot = None
 
 
 #: Flush the reply buffer when it holds this many bytes.
@@ -273,6 +339,12 @@ def _batched(items, n: int):
     to copy."""
     pending, size = [], 0
     for item in items:
+        if isinstance(item, Struct):   # batched by the slot filler
+            if pending:
+                yield _cat(pending)
+                pending, size = [], 0
+            yield item
+            continue
         if isinstance(item, tuple):
             if pending and not isinstance(pending[0], tuple) or (pending and
                                                                  [c.dtype for c in pending[0]] != [c.dtype for c in item]):
@@ -344,7 +416,7 @@ def _decode_aedat4(path: str, chunk: int):
         if ev is None or not len(ev):
             continue
         pol = "on" if "on" in ev.dtype.names else "p"
-        yield (ev["t"], ev["x"], ev["y"], ev[pol])
+        yield Struct(ev, ("t", "x", "y", pol))
 
 
 def _decode_prophesee(encoding: str):
@@ -353,7 +425,7 @@ def _decode_prophesee(encoding: str):
             raise RuntimeError("the 'expelliarmus' package is not installed (pip install expelliarmus)")
         wizard = _Wizard(encoding=encoding, fpath=path, chunk_size=int(chunk), buff_size=EXPELLIARMUS_BUFFER)
         for arr in wizard.read_chunk():
-            yield (arr["t"], arr["x"], arr["y"], arr["p"])
+            yield Struct(arr, ("t", "x", "y", "p"))
         if not wizard.cargo.events_info.finished:
             # read_chunk() stops without a word when the C decoder reports an error
             raise ValueError(f"the {encoding.upper()} decoder stopped before the end of the file "
