@@ -20,7 +20,7 @@ from neuromap.events import EVENT_DTYPE
 LIMIT = 2 << 30
 
 #: Runs each command line of argv[1] (JSON) through neuromap.cli.main under RLIMIT_AS, prints
-#: [[rc, stderr], ...] as JSON. One interpreter for many commands keeps the test fast.
+#: [[rc, stderr], ...] as JSON. One interpreter for the commands of one input keeps the test fast.
 CHILD = textwrap.dedent(f"""
     import contextlib, io, json, resource, sys
     resource.setrlimit(resource.RLIMIT_AS, ({LIMIT}, {LIMIT}))
@@ -72,7 +72,10 @@ def test_every_command_refuses_crafted_inputs_within_2gib(crafted, trained_model
             cmd = argv[0] + (" --check" if "--check" in argv else "")
             want = rcs.get(cmd, 2)
             expect.append((name, cmd, want, out))
-    results = _run_child(argvs)
+    results = []   # one child per case: the address space a run of commands maps adds up
+    for name, (path, _) in crafted.items():
+        mine = [a for a, e in zip(argvs, expect) if e[0] == name]
+        results += _run_child(mine)
     bad = []
     for (name, cmd, rc_want, out), (rc, err) in zip(expect, results):
         errors = [ln for ln in err.splitlines() if ln.startswith("error:")]
