@@ -1,5 +1,9 @@
 """The decoder side of :mod:`neuromap.events.io._sandbox`: runs in a child process, never in neuromap's.
 
+Over 400 lines because the whole worker side lives here: the zygote, the request loop, the
+shared-memory slot protocol and every native decoder's adapter; the zygote imports only this
+module, so splitting it would only move imports into the sandboxed interpreter.
+
 Measured on damaged files (random byte mutations of small valid files): ``aedat`` 2.3 aborts the
 interpreter on about 1 in 100 ("panic in a destructor during cleanup", SIGABRT) and raises a Rust
 ``PanicException`` (a BaseException) on about 1 in 10; ``dv-processing`` 2.0.4 loops forever on
