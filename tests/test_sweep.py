@@ -31,9 +31,11 @@ def test_sweep_on_two_workers_with_a_failing_cell_and_a_rerun(tmp_path, capsys):
     spec.write_text(SPEC)
     out = tmp_path / "sweep"
     rc = main(["sweep", str(spec), "--out", str(out), "--workers", "2"])
-    assert rc == 1  # failed cells are never an exit-0 success
+    assert rc == 3  # failed cells are never an exit-0 success
     err = capsys.readouterr().err
     assert "running on 2 Dask worker(s)" in err and "2 ok, 2 failed, 0 skipped" in err
+    fails = [ln for ln in err.splitlines() if ln.startswith("error: sweep: cell ")]
+    assert len(fails) == 2 and all("roi_size=900" in ln and "900x900 auto region" in ln for ln in fails)
     table = pd.read_csv(out / "results.csv")
     assert len(table) == 4
     pq = pd.read_parquet(out / "results.parquet")
@@ -60,7 +62,7 @@ def test_sweep_on_two_workers_with_a_failing_cell_and_a_rerun(tmp_path, capsys):
     stamps = {c: (out / "cells" / c / "cell.json").stat().st_mtime_ns for c in ok.cell}
 
     rc = main(["sweep", str(spec), "--out", str(out), "--workers", "2"])
-    assert rc == 1
+    assert rc == 3
     assert "2 ok, 2 failed, 2 skipped" in capsys.readouterr().err
     assert {c: (out / "cells" / c / "cell.json").stat().st_mtime_ns for c in ok.cell} == stamps
     assert pd.read_csv(out / "results.csv").drop(columns="error").equals(table.drop(columns="error"))

@@ -2,7 +2,8 @@
 
 The spec lists values of seed, noise_hz, pose, gait, backend, profile and model parameters; every
 combination is one cell with its own run directory under DIR/cells/. Finished cells are not
-recomputed when the sweep is rerun; a failed cell is recorded with its error and the sweep goes on.
+recomputed when the sweep is rerun; a failed cell is recorded with its error and the sweep goes on
+(then exit code 3, one error line per failed cell; a rerun tries the failed cells again).
 Writes DIR/results.csv, DIR/results.parquet and DIR/report.html (+ report.md). Format of the spec:
 neuromap.workflows.sweep (example: models/sweeps/example.toml).
 """
@@ -35,4 +36,6 @@ def run(args) -> int:
     res = run_sweep(args.spec, args.out, workers=args.workers, scheduler=args.scheduler)
     print(f"sweep: {res['ok']}/{res['cells']} cells ok, {res['failed']} failed, {res['skipped']} skipped; "
           f"wrote {res['table']} and {res['page']}", file=sys.stderr)
-    return 1 if res["failed"] else 0
+    for cell, err in res["failures"].items():  # a failed cell is a failure of the run: exit 3
+        print(f"error: sweep: cell {cell} failed: {err}", file=sys.stderr)
+    return 3 if res["failed"] else 0

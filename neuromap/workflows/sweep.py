@@ -363,7 +363,8 @@ def dask_client(workers: int | None = None, scheduler: str | None = None):
         raise UserError("--workers must be >= 1")
     # worker processes that may start child processes (the HDF5 reader's sandbox, Lava's runner)
     with dask.config.set({"distributed.worker.daemon": False, "logging.distributed": "critical"}):
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                               worker_dashboard_address=None,
                                silence_logs=50)
         client = Client(cluster)
         try:
@@ -452,6 +453,7 @@ def run_sweep(spec_path, out_dir, *, workers: int | None = None, scheduler: str 
     log(f"{n_ok} ok, {len(failed)} failed, {len(already)} skipped (finished before) in {elapsed:.1f} s; "
         f"table {out / 'results.csv'}, page {page}")
     return {"cells": len(cells), "ok": n_ok, "failed": len(failed), "skipped": len(already),
+            "failures": {k: v["error"] for k, v in failed.items()},
             "computed": len(cells) - len(already), "elapsed_s": elapsed, "workers": n_workers,
             "table": out / "results.csv", "page": page}
 
