@@ -167,8 +167,15 @@ def _toc_html(toc) -> str:
 
 
 def _is_number(v) -> bool:
+    """A number, or a string that reads as one ("12", "1e-9"): right-aligned in a table."""
     import numbers
 
+    if isinstance(v, str):
+        try:
+            float(v)
+        except ValueError:
+            return False
+        return v.strip().lower() not in ("nan", "inf", "-inf", "infinity")
     return isinstance(v, numbers.Number) and not isinstance(v, bool)
 
 
