@@ -61,9 +61,15 @@ def test_sweep_on_two_workers_with_a_failing_cell_and_a_rerun(tmp_path, capsys):
     assert not [p for p in out.rglob(".*staging*")]
     stamps = {c: (out / "cells" / c / "cell.json").stat().st_mtime_ns for c in ok.cell}
 
-    rc = main(["sweep", str(spec), "--out", str(out), "--workers", "2"])
+    # the rerun on an existing scheduler (--scheduler): the two failed cells are tried again there
+    from distributed import LocalCluster
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster:
+        rc = main(["sweep", str(spec), "--out", str(out), "--scheduler", cluster.scheduler_address])
     assert rc == 3
-    assert "2 ok, 2 failed, 2 skipped" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert f"running on 1 Dask worker(s) (scheduler {cluster.scheduler_address})" in err
+    assert "2 ok, 2 failed, 2 skipped" in err
     assert {c: (out / "cells" / c / "cell.json").stat().st_mtime_ns for c in ok.cell} == stamps
     assert pd.read_csv(out / "results.csv").drop(columns="error").equals(table.drop(columns="error"))
 
@@ -113,6 +119,17 @@ def test_bad_spec_exit_2_one_error_line_nothing_written(tmp_path, body, fragment
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error:") and fragment in lines[0], res.stderr
     assert not out.exists()
+
+
+def test_unreachable_scheduler_is_bad_input_and_writes_nothing(tmp_path):
+    spec = tmp_path / "s.toml"
+    spec.write_text("[grid]\ngait = ['tripod']\n")
+    res = _cli("sweep", spec, "--out", tmp_path / "out", "--scheduler", "tcp://127.0.0.1:9")
+    assert res.returncode == 2, res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert lines[-1].startswith("error: cannot reach the Dask scheduler at tcp://127.0.0.1:9")
+    assert [ln for ln in lines if ln.startswith("error:")] == lines[-1:] and not (tmp_path / "out").exists()
+    assert "Traceback" not in res.stderr
 
 
 def test_sweep_help_and_missing_spec(tmp_path):

@@ -349,7 +349,7 @@ def dask_client(workers: int | None = None, scheduler: str | None = None):
 
     if scheduler:
         try:
-            client = Client(scheduler, timeout="10s")
+            client = Client(scheduler, timeout="5s")
         except (OSError, TimeoutError, ValueError) as exc:
             raise UserError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
         try:
@@ -398,14 +398,20 @@ def run_sweep(spec_path, out_dir, *, workers: int | None = None, scheduler: str 
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise UserError(f"--out {out} exists and is not a directory")
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "spec.toml").write_bytes(Path(spec_path).read_bytes()) if not (out / "spec.toml").exists() else None
     cells = spec.cells
     already = [c for c in cells if _done(out / "cells" / c.id, "cell.json")]
     log(f"{spec.name}: {len(cells)} cells, {len(already)} already finished")
     t0 = time.perf_counter()
     with dask_client(workers, scheduler) as client:
         n_workers = len(client.scheduler_info()["workers"])
+        if not n_workers:
+            raise UserError(f"the Dask scheduler at {scheduler} has no workers")
+        out.mkdir(parents=True, exist_ok=True)  # only now: a bad spec or scheduler leaves --out alone
+        if not (out / "spec.toml").exists():
+            from neuromap.atomic import atomic_path
+
+            with atomic_path(out / "spec.toml") as tmp:
+                tmp.write_bytes(Path(spec_path).read_bytes())
         log(f"running on {n_workers} Dask worker(s) ({'scheduler ' + scheduler if scheduler else 'LocalCluster'})")
         rec_f, model_f, cell_f = {}, {}, {}
         for c in cells:
