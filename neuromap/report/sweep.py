@@ -55,12 +55,14 @@ def plot_cells(ok: pd.DataFrame, path) -> None:
     fig, axes = plt.subplots(3, 1, figsize=(max(6.0, 0.45 * len(ok) + 2), 6.5), sharex=True)
     gaits = list(dict.fromkeys(ok["gait"]))
     colors = [LEG_COLORS[gaits.index(g) % len(LEG_COLORS)] for g in ok["gait"]]
+    scale, unit = _joule_unit(ok["energy_per_movement_j"])
     for ax, col, label in zip(axes, ("hit_pct", "false_pct", "energy_per_movement_j"),
-                              ("hit %", "false spikes %", "energy per movement (nJ)")):
-        vals = ok[col].astype(float).to_numpy() * (1e9 if col.startswith("energy") else 1)
+                              ("hit %", "false spikes %", f"energy per movement ({unit})")):
+        vals = ok[col].astype(float).to_numpy() * (scale if col.startswith("energy") else 1)
         ax.bar(x, vals, color=colors)
         ax.set_ylabel(label, fontsize=8)
     axes[0].set_ylim(0, 105)
+    axes[1].set_ylim(0, max(5.0, 1.1 * float(np.nanmax(ok["false_pct"].astype(float)))))
     axes[-1].set_xticks(x)
     axes[-1].set_xticklabels(ok["cell"], rotation=70, ha="right", fontsize=6)
     handles = [plt.Rectangle((0, 0), 1, 1, color=LEG_COLORS[i % len(LEG_COLORS)]) for i in range(len(gaits))]
@@ -70,15 +72,16 @@ def plot_cells(ok: pd.DataFrame, path) -> None:
 
 def plot_params(ok: pd.DataFrame, varied: list, path) -> None:
     """Mean hit % and energy per movement against each varied numeric parameter, one line per gait."""
+    scale, unit = _joule_unit(ok["energy_per_movement_j"])
     fig, axes = plt.subplots(2, len(varied), figsize=(4.2 * len(varied), 5.2), squeeze=False)
     for j, k in enumerate(varied):
         for i, (gait, grp) in enumerate(ok.groupby("gait", sort=False)):
             m = grp.groupby(k)[["hit_pct", "energy_per_movement_j"]].mean()
             axes[0, j].plot(m.index, m["hit_pct"], "o-", color=LEG_COLORS[i % len(LEG_COLORS)], label=gait)
-            axes[1, j].plot(m.index, m["energy_per_movement_j"] * 1e9, "o-", color=LEG_COLORS[i % len(LEG_COLORS)])
+            axes[1, j].plot(m.index, m["energy_per_movement_j"] * scale, "o-", color=LEG_COLORS[i % len(LEG_COLORS)])
         axes[0, j].set_ylim(0, 105)
         axes[0, j].set_ylabel("hit %")
-        axes[1, j].set_ylabel("energy per movement (nJ)")
+        axes[1, j].set_ylabel(f"energy per movement ({unit})")
         axes[1, j].set_xlabel(k)
     axes[0, 0].legend(fontsize=7)
     _save(fig, path)
@@ -88,3 +91,12 @@ def _save(fig, path) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
+
+
+def _joule_unit(values) -> tuple:
+    """(scale, unit) that puts the largest of ``values`` (J) between 1 and 1000."""
+    top = float(np.nanmax(np.abs(values.astype(float)))) if len(values) else 0.0
+    for scale, unit in ((1e12, "pJ"), (1e9, "nJ"), (1e6, "µJ"), (1e3, "mJ")):
+        if top * scale < 1000:
+            return scale, unit
+    return 1.0, "J"

@@ -491,6 +491,8 @@ def gather_table(out: Path, cells):
     df = pd.DataFrame(rows)
     with atomic_path(out / "results.csv") as tmp:
         df.to_csv(tmp, index=False)
+        tmp.chmod(0o644)
     with atomic_path(out / "results.parquet") as tmp:
         df.to_parquet(tmp, index=False)
+        tmp.chmod(0o644)
     return df
