@@ -13,11 +13,12 @@ from neuromap.workflows.sweep import load_spec
 
 SPEC = """
 [sweep]
-name = "two gaits, a valid and an impossible ROI size"
+name = "two gaits, on the sensor and off it"
 [grid]
 gait = ["tripod", "wave"]
-[model]
-roi_size = [600, 900]   # 900x900 does not fit the 1280x800 sensor: training fails at run time
+pose = ["centre", "off"]
+[poses.off]
+centre = [2000, 400]    # beyond the 1280x800 sensor: rendering its recording fails at run time
 """
 
 
@@ -35,7 +36,7 @@ def test_sweep_on_two_workers_with_a_failing_cell_and_a_rerun(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "running on 2 Dask worker(s)" in err and "2 ok, 2 failed, 0 skipped" in err
     fails = [ln for ln in err.splitlines() if ln.startswith("error: sweep: cell ")]
-    assert len(fails) == 2 and all("roi_size=900" in ln and "900x900 auto region" in ln for ln in fails)
+    assert len(fails) == 2 and all("_off_" in ln and "is outside the 1280x800 sensor" in ln for ln in fails)
     table = pd.read_csv(out / "results.csv")
     assert len(table) == 4
     pq = pd.read_parquet(out / "results.parquet")
@@ -43,8 +44,8 @@ def test_sweep_on_two_workers_with_a_failing_cell_and_a_rerun(tmp_path, capsys):
     assert list(pq.status) == list(table.status) and pq.hit_pct.equals(table.hit_pct)
     ok = table[table.status == "ok"]
     bad = table[table.status == "failed"]
-    assert sorted(ok.gait) == ["tripod", "wave"] and (ok["model.roi_size"] == 600).all()
-    assert (bad["model.roi_size"] == 900).all() and bad.error.str.contains("900x900 auto region").all()
+    assert sorted(ok.gait) == ["tripod", "wave"] and (ok.pose == "centre").all()
+    assert (bad.pose == "off").all() and bad.error.str.contains("outside the 1280x800 sensor").all()
     assert (ok.hit_pct == 100).all() and (ok.false_pct == 0).all()
     assert (ok.energy_per_movement_j > 0).all()
     assert ok.worker_pid.nunique() >= 1 and not (ok.worker_pid == __import__("os").getpid()).any()
