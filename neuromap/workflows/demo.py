@@ -46,7 +46,7 @@ def train_condition(cond: Condition, work: Path, paths: dict) -> Path:
 def imitate_gait(recording, model: Path, run_dir: Path, backend: str) -> Path:
     """One test run. Lava backends run in a fresh ``python -m neuromap imitate`` process: Lava
     forks its own workers, which must not happen inside a Dask worker."""
-    from neuromap.workflows.sweep import FRESH_PROCESS_BACKENDS, run_cli
+    from neuromap.workflows.tasks import FRESH_PROCESS_BACKENDS, run_cli
 
     if backend in FRESH_PROCESS_BACKENDS:
         run_cli(["imitate", recording, "--model", model, "--out", run_dir, "--backend", backend], fresh_process=True)
@@ -63,7 +63,7 @@ def imitate_gait(recording, model: Path, run_dir: Path, backend: str) -> Path:
 
 def validate_gait(recording, model: Path, out: Path, loihi: bool) -> Path:
     """``neuromap validate`` (every backend, Lava included) in a fresh process."""
-    from neuromap.workflows.sweep import run_cli
+    from neuromap.workflows.tasks import run_cli
 
     run_cli(["validate", recording, "--model", model, "--out", out, *([] if loihi else ["--no-loihi-check"])],
             fresh_process=True)
@@ -75,7 +75,7 @@ def energy_of(run_dir: Path, profile: str, out: Path) -> Path:
     """``neuromap energy`` of the default tripod run; the SANA-FE check (it runs the network on
     SANA-FE and Lava) in a fresh process."""
     if profile == "loihi1-sanafe":
-        from neuromap.workflows.sweep import run_cli
+        from neuromap.workflows.tasks import run_cli
 
         run_cli(["energy", run_dir, "--profile", profile, "--out", out, "--sanafe-check"], fresh_process=True)
     else:
@@ -100,13 +100,13 @@ def run(out_dir="reports", work_dir="build/demo", *, quick: bool = False,
         scheduler: str | None = None) -> Path:
     """Run the demo; write the report into ``out_dir``. ``quick``: default condition only.
 
-    Every step is a task on ``dask.distributed`` (:func:`neuromap.workflows.sweep.dask_client`:
+    Every step is a task on ``dask.distributed`` (:func:`neuromap.workflows.tasks.dask_client`:
     a LocalCluster of ``workers`` processes, default one per core, or the ``scheduler`` at an
     address): per condition, rendering its recordings, training, and each test run, then the
     cross-validations, the energy accounting and the animation; the report is written here once
     they have all finished. A failed step fails the demo (its error is raised here)."""
     from neuromap.energy.profile import SHIPPED
-    from neuromap.workflows.sweep import dask_client
+    from neuromap.workflows.tasks import dask_client
 
     t0 = time.perf_counter()
     work = Path(work_dir).resolve()
