@@ -10,8 +10,9 @@ Timed in one run, interleaved round-robin, medians of ``NEUROMAP_BENCH_ROUNDS`` 
   4 recording sinks), supervised in a child process group (:mod:`neuromap.lava_net.runner`);
 - **ablations** (bare, in this process) that add one part of the pipeline at a time to the floor:
   ``+CondLIF`` (the paper's neuron instead of Lava's LIF), ``+packed source+AndPool`` (600x600
-  frames from a generator, packed, pooled in Lava), ``+sinks`` (the 4 file-backed SpikeSinks
-  the pipeline records i10, spikes, v and g with);
+  frames from a generator, packed, pooled in Lava), then recording i10, spikes, v and g with
+  ``+4 SpikeSinks`` (one process per port, what the pipeline did first) or ``+1 TraceSink``
+  (one process for all four, what the pipeline does now);
 - **start-up**: each network's build + compile + start + 1 step.
 
 ``test_training_20_loops`` times 20 passes of training in Lava (Algorithm 1, Andpool in Lava,
@@ -72,7 +73,7 @@ def bare(variant: str, steps: int) -> tuple[float, float]:
     from lava.proc.io.source import RingBuffer
     from lava.proc.lif.process import LIF
 
-    from neuromap.lava_net.procs.procs import AndPool, CondLIF, PackedFrameSource, SpikeSink
+    from neuromap.lava_net.procs.procs import AndPool, CondLIF, PackedFrameSource, SpikeSink, TraceSink
     from neuromap.snn.lava_float import neuron_kwargs
 
     import tempfile
@@ -95,11 +96,18 @@ def bare(variant: str, steps: int) -> tuple[float, float]:
     else:
         neu = CondLIF(shape=(6,), **neuron_kwargs(CFG))
     conn.a_out.connect(neu.a_in)
-    if variant == "+sinks":
-        for key, p, shape, dt in (("i10", port, (3600,), "int8"), ("s", neu.s_out, (6,), "int8"),
-                                  ("v", neu.v_out, (6,), "float64"), ("g", neu.g_out, (6,), "float64")):
+    items = () if variant in ("floor", "+CondLIF", "+packed source+AndPool") else (
+        ("i10", port, (3600,), "int8"), ("s", neu.s_out, (6,), "int8"),
+        ("v", neu.v_out, (6,), "float64"), ("g", neu.g_out, (6,), "float64"))
+    if variant == "+4 SpikeSinks":
+        for key, p, shape, dt in items:
             sink = SpikeSink(shape=shape, buffer=T, path=f"{tmp}/{key}.npy", dtype=dt)
             p.connect(sink.a_in)
+    elif variant == "+1 TraceSink":
+        sink = TraceSink(shapes=[s for _, _, s, _ in items], buffer=T, paths=[f"{tmp}/{k}.npy" for k, *_ in items],
+                         dtypes=[d for *_, d in items])
+        for (_, p, _, _), inp in zip(items, (sink.a0, sink.a1, sink.a2, sink.a3)):
+            p.connect(inp)
     cfg = Loihi2SimCfg(select_tag="floating_pt")
     neu.run(condition=RunSteps(num_steps=1), run_cfg=cfg)
     t1 = time.perf_counter()
@@ -120,7 +128,7 @@ def pipeline(steps: int) -> float:
     return time.perf_counter() - t0
 
 
-VARIANTS = ("floor", "+CondLIF", "+packed source+AndPool", "+sinks")
+VARIANTS = ("floor", "+CondLIF", "+packed source+AndPool", "+4 SpikeSinks", "+1 TraceSink")
 
 
 def test_floor_and_pipeline_side_by_side(capsys):
@@ -149,17 +157,16 @@ def test_floor_and_pipeline_side_by_side(capsys):
 
 
 def test_training_20_loops(capsys, tmp_path):
-    from neuromap.events.io import write_recording
     from neuromap.events.synth import synthesize
     from neuromap.preprocess import preprocess
     from neuromap.snn.lava_pipeline import LavaPipeline
-    from neuromap.task.training import estimate_labels
+    from neuromap.task.labels import get_labels
 
     rec, truth = synthesize("train", loops=1, seed=11, noise_hz=0.5)
     cfg = load_model()
     pre = preprocess(rec, cfg, "auto")
     cfg = cfg.replace(roi=pre.roi)
-    labels, _, _ = estimate_labels(pre, cfg)
+    labels = get_labels(pre, cfg).labels
     be = LavaPipeline("lava", rec, pre.roi, cfg, pre.flat, andpool="logic")
     w = np.zeros((cfg.n_neurons, cfg.n_inputs))
     state = None

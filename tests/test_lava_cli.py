@@ -108,8 +108,8 @@ def test_imitate_andpool_in_lava(demo_recordings, trained_model, numpy_tripod, t
     r = json.loads((ref / "summary.json").read_text())
     a = s["andpool"]
     assert a["form"] == (andpool or "logic") and a["ran_in"] == "lava" and a["i10_equal_host"] is True
-    # source, Andpool (1 process, or unpack + Sparse + LIF), synapses, neurons, sinks (i10, spikes, 2 traces)
-    assert a["lava_processes"] == (8 if a["form"] == "logic" else 10), a["processes"]
+    # source, Andpool (1 process, or unpack + Sparse + LIF), synapses, neurons, one recorder (TraceSink)
+    assert a["lava_processes"] == (5 if a["form"] == "logic" else 7), a["processes"]
     assert "PackedFrameSource" in a["processes"]
     assert ("AndPool" in a["processes"]) == (a["form"] == "logic")
     assert r["andpool"] == {"form": "host", "ran_in": "host (numpy, neuromap.pooling)"}

@@ -65,6 +65,19 @@ class Recorder:
         self.paths[key] = path
         return sink
 
+    def add_four(self, items):
+        """Record four ports in ONE process (:class:`~neuromap.lava_net.procs.procs.TraceSink`):
+        ``items`` = four ``(port, shape, key, dtype)``."""
+        from neuromap.lava_net.procs.procs import TraceSink
+
+        paths = [str(self.dir / f"rec-{key}.npy") for _, _, key, _ in items]
+        sink = TraceSink(shapes=[s for _, s, _, _ in items], buffer=self.steps, paths=paths,
+                         dtypes=[d for _, _, _, d in items], name="recorder")
+        for (port, _, key, _), path, inp in zip(items, paths, (sink.a0, sink.a1, sink.a2, sink.a3)):
+            port.connect(inp)
+            self.paths[key] = path
+        return sink
+
     def read(self, key: str, lead: int = 0, length: int | None = None) -> np.ndarray:
         a = np.array(np.load(self.paths[key], mmap_mode="r")[lead:])
         return a if length is None else a[:length]
@@ -344,7 +357,6 @@ def _pipeline_child(ctx, frames, T, H, W, w, cfg: ModelConfig, realization: str,
     lead = lead_pool + LEAD
     steps = T + lead
     rec = Recorder(ctx, steps)
-    rec.add(i10_port, ((H // b) * (W // b),), "i10")
     if fixed_params is None:
         conn = Dense(weights=w, name="synapses")
         neu = CondLIF(shape=(n,), start=lead, name="neurons", **neuron_kwargs(cfg))
@@ -357,9 +369,8 @@ def _pipeline_child(ctx, frames, T, H, W, w, cfg: ModelConfig, realization: str,
         traces = (("v", neu.v_out, "int64"), ("u", neu.u_out, "int64"))
     i10_port.connect(conn.s_in)
     conn.a_out.connect(neu.a_in)
-    rec.add(neu.s_out, (n,), "spikes")
-    for key, port, dt_ in traces:
-        rec.add(port, (n,), key, dt_)
+    rec.add_four([(i10_port, ((H // b) * (W // b),), "i10", "int8"), (neu.s_out, (n,), "spikes", "int8")]
+                 + [(port, (n,), key, dt_) for key, port, dt_ in traces])
     neu.run(condition=RunSteps(num_steps=steps), run_cfg=Loihi2SimCfg(select_tag=tag))
     out = {"spikes": rec.read("spikes", lead).astype(bool), "i10": rec.read("i10", lead_pool, T).astype(bool)}
     for key, _, _ in traces:

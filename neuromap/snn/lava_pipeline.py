@@ -113,7 +113,6 @@ def _net_child(ctx, frames: _Frames, T: int, loops: int, andpool: str, cfg: Mode
     i10_port, lp = _pool_procs(H, W, b, "and", andpool, tag, src.s_out)
     assert lp == lead_pool
     rec = Recorder(ctx, steps)
-    rec.add(i10_port, (N,), "i10")
     exceptions, extra = {}, {}
     u0, v0, r0 = init
     if fixed is None:
@@ -168,9 +167,9 @@ def _net_child(ctx, frames: _Frames, T: int, loops: int, andpool: str, cfg: Mode
         traces = (("v", neu.v_out, "int64"), ("u", neu.u_out, "int64"))
     i10_port.connect(conn.s_in)
     conn.a_out.connect(neu.a_in)
-    rec.add(neu.s_out, (n,), "spikes")
-    for key, port, dt_ in traces:
-        rec.add(port, (n,), key, dt_)
+    # one recording process for I10, spikes and the two traces (4 SpikeSinks cost ~as much as the network)
+    rec.add_four([(i10_port, (N,), "i10", "int8"), (neu.s_out, (n,), "spikes", "int8")]
+                 + [(port, (n,), key, dt_) for key, port, dt_ in traces])
     procs = find_processes(neu)
     extra["n_processes"] = len(procs)
     extra["processes"] = sorted(type(p).__name__ for p in procs)

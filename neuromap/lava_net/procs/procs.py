@@ -840,3 +840,70 @@ class PyCondLIFIntModelFixed(PyLoihiProcessModel):
             self.s_out.send(spikes.astype(np.int32))
         self.x_out.send(self.x)
         self.g_out.send(self.g)
+
+
+# =============================================================================================
+# One recorder for a whole run (instead of one SpikeSink per port)
+# =============================================================================================
+
+class TraceSink(AbstractProcess):
+    """Record four ports every step, each into its own ``.npy`` file (``np.memmap``): row
+    ``time_step - 1`` of ``shapes[i]`` into ``paths[i]`` as ``dtypes[i]``.
+
+    One process instead of four ``SpikeSink`` s: each Lava process costs a per-step handshake
+    with the runtime, and the four sinks of a pipeline run were measured to cost as much as the
+    rest of the network (``benchmarks/test_bench_lava_floor.py``). Ports ``a0`` .. ``a3`` must all
+    be connected."""
+
+    N_PORTS = 4
+
+    def __init__(self, *, shapes, buffer: int, paths, dtypes, name: ty.Optional[str] = None) -> None:
+        shapes = [tuple(int(x) for x in s) for s in shapes]
+        if not len(shapes) == len(paths) == len(dtypes) == self.N_PORTS:
+            raise ValueError(f"TraceSink records exactly {self.N_PORTS} ports")
+        super().__init__(shapes=shapes, buffer=int(buffer), paths=[str(p) for p in paths],
+                         dtypes=[str(d) for d in dtypes], name=name)
+        self.a0 = InPort(shape=shapes[0])
+        self.a1 = InPort(shape=shapes[1])
+        self.a2 = InPort(shape=shapes[2])
+        self.a3 = InPort(shape=shapes[3])
+
+
+class _AbstractTraceSinkModel(PyLoihiProcessModel):
+    a0 = a1 = a2 = a3 = None
+
+    def __init__(self, proc_params):
+        super().__init__(proc_params)
+        self._n = proc_params["buffer"]
+        self._mm = [np.lib.format.open_memmap(p, mode="w+", dtype=np.dtype(d), shape=(self._n,) + tuple(s))
+                    for p, d, s in zip(proc_params["paths"], proc_params["dtypes"], proc_params["shapes"])]
+
+    def run_spk(self) -> None:
+        k = self.time_step - 1
+        for port, mm in zip((self.a0, self.a1, self.a2, self.a3), self._mm):
+            x = np.asarray(port.recv())
+            if k < self._n:
+                mm[k] = x if mm.dtype.kind == "f" else (x != 0) if mm.dtype == np.int8 else x
+        if k == self._n - 1:
+            for mm in self._mm:
+                mm.flush()
+
+
+@implements(proc=TraceSink, protocol=LoihiProtocol)
+@requires(CPU)
+@tag("floating_pt")
+class PyTraceSinkModelFloat(_AbstractTraceSinkModel):
+    a0: PyInPort = LavaPyType(PyInPort.VEC_DENSE, float)
+    a1: PyInPort = LavaPyType(PyInPort.VEC_DENSE, float)
+    a2: PyInPort = LavaPyType(PyInPort.VEC_DENSE, float)
+    a3: PyInPort = LavaPyType(PyInPort.VEC_DENSE, float)
+
+
+@implements(proc=TraceSink, protocol=LoihiProtocol)
+@requires(CPU)
+@tag("fixed_pt")
+class PyTraceSinkModelFixed(_AbstractTraceSinkModel):
+    a0: PyInPort = LavaPyType(PyInPort.VEC_DENSE, np.int32, precision=24)
+    a1: PyInPort = LavaPyType(PyInPort.VEC_DENSE, np.int32, precision=24)
+    a2: PyInPort = LavaPyType(PyInPort.VEC_DENSE, np.int32, precision=24)
+    a3: PyInPort = LavaPyType(PyInPort.VEC_DENSE, np.int32, precision=24)
