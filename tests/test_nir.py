@@ -293,3 +293,93 @@ def test_import_and_export_bad_files(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 4 and all(e.startswith("error: ") for e in err)
     assert sorted(x.name for x in tmp_path.iterdir()) == ["junk.nir"]
+
+
+# ---------------------------------------------------------------------------------------------
+# invariants (hypothesis)
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(1, 3), st.integers(1, 2), st.integers(4, 9), st.integers(4, 9), st.integers(1, 3),
+       st.integers(1, 3), st.integers(0, 2), st.integers(1, 2), st.integers(0, 2**31 - 1))
+def test_conv_matrix_is_the_cross_correlation(c_out, groups, H, W, k, stride, pad, dil, seed):
+    """The composed Conv2d matrix equals a direct (PyTorch-style) cross-correlation."""
+    from neuromap.nir.linear import conv_matrix
+
+    rng = np.random.default_rng(seed)
+    C = groups * rng.integers(1, 3)
+    Co = groups * c_out
+    w = rng.normal(size=(Co, C // groups, k, k))
+    x = rng.normal(size=(C, H, W))
+    if H + 2 * pad < dil * (k - 1) + 1 or W + 2 * pad < dil * (k - 1) + 1:
+        return
+    m, (co, ho, wo) = conv_matrix((C, H, W), w, (stride, stride), (pad, pad), (dil, dil), groups, "c")
+    xp = np.pad(x, ((0, 0), (pad, pad), (pad, pad)))
+    direct = np.zeros((Co, ho, wo))
+    for o in range(Co):
+        g = o // (Co // groups)
+        for ci in range(C // groups):
+            for i in range(ho):
+                for j in range(wo):
+                    patch = xp[g * (C // groups) + ci, i * stride:i * stride + dil * (k - 1) + 1:dil,
+                               j * stride:j * stride + dil * (k - 1) + 1:dil]
+                    direct[o, i, j] += (w[o, ci] * patch).sum()
+    assert co == Co and np.allclose(m @ x.reshape(-1), direct.reshape(-1))
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(1, 2**17 - 1), st.lists(st.integers(0, 255), min_size=2, max_size=12), st.booleans())
+def test_fixed_mapping_recovers_weights_that_lie_on_an_8_bit_grid(vth, mant, lif):
+    """Weights m / vth (in threshold units) come back as the mantissas m with threshold vth,
+    unless a finer exact grid exists (then it is at least as fine and still exact)."""
+    from neuromap.loihi.graph_mapping import map_network
+    from neuromap.snn.graph import Network, Population, Projection, lava_form
+
+    m = np.array(mant, float)
+    if m.max() == 0:
+        return
+    one = np.ones(1)
+    if lif:
+        p = Population("n", "LIF", 1, r=one, tau_mem=one * 0.5, v_leak=0 * one, v_threshold=one, v_reset=0 * one)
+    else:
+        p = Population("n", "CubaLIF", 1, r=one, tau_syn=one * 0.3, tau_mem=one * 4.0, v_leak=0 * one,
+                       v_threshold=one, v_reset=0 * one, w_in=one)
+    gain = lava_form(p, 0.04).row_scale[0]
+    net = Network(0.04, len(m), [p], [Projection("input", "n", (m / vth / gain)[None])], "n").validate()
+    pm = map_network(net)["n"]
+    got = pm.weights["input->n"][0][0]
+    assert pm.exact_weights and pm.scale >= vth * m.max() / 255 - 1e-9
+    assert np.allclose(got / pm.scale, m / vth, rtol=1e-9, atol=0)
+
+
+def test_backends_agree_on_bias_if_and_reset_away_from_leak():
+    """LIF with an Affine bias, v_reset != v_leak and a refractory step, feeding an IF with a bias at
+    depth 2 (it must not integrate its bias before its input arrives): numpy, Brian2, Lava float and
+    Lava fixed give the same spikes (measured: identical for this network; v to 1e-15 in float and
+    within 0.002 of a threshold of 1 in fixed point; asserted: 1e-12 and 0.01)."""
+    from neuromap.snn import graph_brian2, graph_lava
+    from neuromap.snn.graph import Network, Population, Projection, run
+
+    rng = np.random.default_rng(2)
+    frames = rng.random((40, 50)) < 0.1
+
+    def a(x, n):
+        return np.full(n, float(x))
+
+    h = Population("h", "LIF", 10, r=a(1, 10), tau_mem=a(0.3, 10), v_leak=a(-0.2, 10), v_threshold=a(1, 10),
+                   v_reset=a(0.1, 10), bias=rng.uniform(0, 3, 10), refractory_steps=1)
+    i = Population("i", "IF", 4, r=a(0.5, 4), v_threshold=a(1, 4), v_reset=a(-0.5, 4), bias=a(0.5, 4))
+    net = Network(0.04, 50, [h, i], [Projection("input", "h", rng.uniform(0, 0.2, (10, 50))),
+                                     Projection("h", "i", rng.uniform(0, 0.5, (4, 10)))], "i").validate()
+    ref = run(frames, net)
+    assert ref.spikes["h"].sum() > 20 and ref.spikes["i"].sum() > 5
+    for other in (graph_brian2.run(frames, net), graph_lava.run_float(frames, net)):
+        for k in ("h", "i"):
+            assert np.array_equal(ref.spikes[k], other.spikes[k])
+            assert np.abs(ref.v[k] - other.v[k]).max() < 1e-12
+    fx = graph_lava.run_fixed(frames, net)
+    for k in ("h", "i"):
+        assert np.array_equal(ref.spikes[k], fx.spikes[k])
+        assert np.abs(ref.v[k] - fx.v[k]).max() < 0.01

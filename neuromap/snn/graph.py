@@ -291,6 +291,7 @@ class LavaForm:
 
 
 def lava_form(p: Population, dt: float) -> LavaForm:
+    b = p.bias if p.bias is not None else np.zeros(p.n)
     if p.spiking:
         o = p.v_reset.astype(np.float64)
         th = p.v_threshold - o
@@ -310,11 +311,11 @@ def lava_form(p: Population, dt: float) -> LavaForm:
         km = dt / p.tau_mem
         du, dv = 1.0, float(km[0])
         row = p.r / (p.tau_mem * th)
-        bias = km * (p.v_leak - o) / th + km * p.r * p.bias / th
+        bias = km * (p.v_leak - o) / th + km * p.r * b / th
     else:  # IF
         du, dv = 1.0, 0.0
         row = p.r / th
-        bias = dt * p.r * p.bias / th
+        bias = dt * p.r * b / th
     v0 = (p.v_init() - o) / th
     return LavaForm(du, dv, np.asarray(row, np.float64), np.asarray(bias, np.float64), o, th, v0, i_scale)
 
