@@ -14,7 +14,7 @@ reset 0). With an integer scale :math:`s` (= the Lava threshold ``vth``):
 - bias: :math:`\mathrm{round}(64 s\, b_L)` as a 13-bit mantissa times :math:`2^{bias\_exp}`.
 
 **Choosing s.** If the weights already lie on an 8-bit grid, i.e. some integer :math:`s` makes every
-:math:`s W_L` an integer (to 1e-6) with the largest at most 255 (254 for mixed signs), neuromap takes
+:math:`s W_L` an integer (to 1e-9 relative) with the largest at most 255 (254 for mixed signs), neuromap takes
 the largest such s: the weights are then represented exactly (a network exported from neuromap's
 own Loihi mapping comes back with its own integers). Otherwise :math:`s = \lfloor 255/\max|W_L|\rfloor`
 (capped at 17 bits) and the weights are rounded. Either way the remaining differences to the float
@@ -74,7 +74,7 @@ def _grid_scale(ws: list, limit: int, step: int) -> int | None:
         for w in ws:
             x = s * w
             r = np.rint(x / step) * step
-            if np.any(np.abs(x - r) > 1e-6 * np.maximum(1.0, np.abs(x))) or np.max(np.abs(r), initial=0) > limit:
+            if np.any(np.abs(x - r) > 1e-9 * np.maximum(1.0, np.abs(x))) or np.max(np.abs(r), initial=0) > limit:
                 ok = False
                 break
         if ok:
@@ -132,7 +132,7 @@ def map_population(p, form, projs: list) -> PopMapping:
         raise UserError(f"node {p.name!r}: initial v does not fit Loihi's 24-bit state")
     return PopMapping(name=p.name, du=du, dv=dv, vth=s if p.spiking else VTH_MAX, scale=s,
                       bias_mant=(b >> bexp).astype(np.int32), bias_exp=bexp, v0=v0, weights=weights,
-                      exact_weights=exact and rel < 1e-9, max_rel_weight_error=rel, notes=notes)
+                      exact_weights=exact and rel < 1e-8, max_rel_weight_error=rel, notes=notes)
 
 
 SHIFT_UNIT = 2 ** SHIFT  # 64: Loihi MSB-aligns a_in and vth by 6 bits
