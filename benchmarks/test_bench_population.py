@@ -19,7 +19,6 @@ import os
 import time
 from pathlib import Path
 
-import pytest
 
 
 def _run(n: int, workers: int, out: Path) -> list[dict]:
@@ -37,11 +36,15 @@ def _run(n: int, workers: int, out: Path) -> list[dict]:
             rows.append(f.result())
             rows.sort(key=lambda r: r["seed"])
             pd.DataFrame(rows).to_csv(out / "robots.csv", index=False)
-            r = rows[-1]
+            partial = summarise(rows)
+            partial.update(wall_s=round(time.perf_counter() - t0, 1), workers=workers, planned=n, complete=False,
+                           seeds_done=[r["seed"] for r in rows])
+            (out / "summary.json").write_text(json.dumps(partial, indent=1) + "\n")
             print(f"[population] {len(rows)}/{n} robots, {time.perf_counter() - t0:.0f} s; seed {futs[f]}: "
                   f"{f.result()['failure'] or 'meets all targets'}", flush=True)
     summ = summarise(rows)
-    summ.update(wall_s=round(time.perf_counter() - t0, 1), workers=workers, seeds=[0, n - 1],
+    summ.update(wall_s=round(time.perf_counter() - t0, 1), workers=workers, planned=n, complete=True,
+                seeds_done=[r["seed"] for r in rows],
                 cpu_count=os.cpu_count(), load_average_end=list(os.getloadavg()))
     (out / "summary.json").write_text(json.dumps(summ, indent=1) + "\n")
     plot(rows, out / "population.png")

@@ -42,10 +42,11 @@ Bad input (:class:`~neuromap.errors.UserError`, exit 2): no lit frame; more than
 same time (each group's frames joined across gaps up to ``track_gap_s``) for more than
 ``max_overlap`` (30 %) of the shorter one's (legs moving together);
 fewer than six tracks of two or more frames; two groups whose means lie closer than
-``same_leg_cells`` (2.5 cells), or a group whose movements last less than ``min_duration_ratio``
-(0.6) of the longest group's (median durations): a leg split in two because another never moved,
-i.e. fewer than one movement per leg. All legs of one robot share one cycle, so a real leg's
-movements last as long as the others'.
+``same_leg_cells`` (2.5 cells), or two groups whose movements both last less than
+``min_duration_ratio`` (0.75) of the median group's, add up to about it and always follow each
+other back to back: a leg split in two because another never moved, i.e. fewer than one movement
+per leg. (All legs of one robot share one cycle; a single short group is not refused: a leg whose
+foot lights I10 for only part of its cycle is still a leg.)
 
 Confidence (reported in ``training.json``): per movement, the fraction of its lit cells lying
 nearer its own group's mean position than any other group's; per leg, the mean of that; the heading's
@@ -140,7 +141,7 @@ def tracks(pos: np.ndarray, jump_cells: float, max_gap: int) -> list[np.ndarray]
 
 def estimate(i10: np.ndarray, dt: float, *, jump_cells: float = 3.0, track_gap_s: float = 0.5,
              stray_frames: int = 2, max_multi_blob: float = 0.25, same_leg_cells: float = 2.5,
-             min_duration_ratio: float = 0.6, max_overlap: float = 0.3) -> ClusterEstimate:
+             min_duration_ratio: float = 0.75, max_overlap: float = 0.3) -> ClusterEstimate:
     """Leg label of every frame of a one-leg-at-a-time training recording (module doc)."""
     from scipy.cluster.hierarchy import fcluster, linkage
 
@@ -163,6 +164,9 @@ def estimate(i10: np.ndarray, dt: float, *, jump_cells: float = 3.0, track_gap_s
                         f"({N_LEGS} legs): record every leg moving at least once")
     means = np.array([pos[trk[k]].mean(axis=0) for k in big])
     group = np.asarray(fcluster(linkage(means, "ward"), N_LEGS, "maxclust"), dtype=int) - 1
+    if len(np.unique(group)) < N_LEGS:
+        raise UserError(f"the training recording shows only {len(np.unique(group))} separate places where a leg moves, "
+                        f"fewer than one per leg ({N_LEGS} legs): record every leg moving at least once, one at a time")
     centres = np.array([means[group == g].mean(axis=0) for g in range(N_LEGS)])
     dc = np.hypot(*(centres[:, None] - centres[None]).transpose(2, 0, 1)) + np.eye(N_LEGS) * 1e9
     if dc.min() < same_leg_cells:
@@ -191,14 +195,7 @@ def estimate(i10: np.ndarray, dt: float, *, jump_cells: float = 3.0, track_gap_s
             runs[-1][1].append(k)
         else:
             runs.append([tgroup[k], [k]])
-    dur = {g: [] for g in range(N_LEGS)}
-    for g, ks in runs:
-        dur[g].append(int(trk[ks[-1]][-1] - trk[ks[0]][0] + 1))
-    med = np.array([np.median(dur[g]) if dur[g] else 0.0 for g in range(N_LEGS)])
-    if med.min() < min_duration_ratio * med.max():
-        raise UserError(f"fewer than six legs moved in the training recording (one of the six places found moves "
-                        f"for {med.min() * dt:.2f} s at a time, the others up to {med.max() * dt:.2f} s: one leg's "
-                        f"movement split in two): record every leg moving at least once, one at a time")
+    _check_split_leg(runs, trk, min_duration_ratio, dt)
     # step 5: heading from the first vs second half of each movement
     dsum, dabs = np.zeros(2), 0.0
     for g, ks in runs:
@@ -266,3 +263,28 @@ def _check_one_at_a_time(trk, tgroup, T: int, gap: int, max_overlap: float) -> N
                                 f"of their movements: the training recording must move one leg at a time (two legs "
                                 f"always moving together cannot be told apart); record a training video with one "
                                 f"leg moving at a time")
+
+
+def _check_split_leg(runs, trk, short: float, dt: float) -> None:
+    """Refuse a leg split in two because another never moved (module doc): two groups whose
+    movements both last less than ``short`` of the median group's, add up to about it (within
+    35 %), and follow each other back to back (within 3 frames) in at least 80 % of cases."""
+    dur = {g: [] for g in range(N_LEGS)}
+    span = []
+    for g, ks in runs:
+        a, b = int(trk[ks[0]][0]), int(trk[ks[-1]][-1])
+        dur[g].append(b - a + 1)
+        span.append((g, a, b))
+    med = np.array([np.median(dur[g]) if dur[g] else 0.0 for g in range(N_LEGS)])
+    M = float(np.median(med))
+    for g in range(N_LEGS):
+        for h in range(N_LEGS):
+            if g == h or not (med[g] < short * M and med[h] < short * M) or abs(med[g] + med[h] - M) > 0.35 * M:
+                continue
+            follows = sum(1 for (g1, _, b1), (g2, a2, _) in zip(span[:-1], span[1:]) if g1 == g and g2 == h
+                          and a2 - b1 <= 3)
+            if follows >= 0.8 * min(len(dur[g]), len(dur[h])):
+                raise UserError(f"fewer than six legs moved in the training recording (two of the six places found "
+                                f"move for {med[g] * dt:.2f} s and {med[h] * dt:.2f} s, one right after the other, "
+                                f"the others for {M * dt:.2f} s: one leg's movement split in two): record every leg "
+                                f"moving at least once, one at a time")
