@@ -6,13 +6,10 @@ module so that the on-disk schema has one home.
 A **model directory** (``neuromap train REC --out MODEL_DIR``) holds
 
 * ``weights.npz``  ``w``: float (n_neurons, n_inputs), the trained weights
-* ``model.toml``   every parameter used (:meth:`neuromap.config.ModelConfig.to_toml`), the ROI
-  and the fitted leg priors included
+* ``model.toml``   every parameter used (:meth:`neuromap.config.ModelConfig.to_toml`), ROI and priors included
 * ``training.json`` :func:`training_record`: ``iterations_to_converge``, ``loops``, ``converged``,
-  ``backend``, ``recording``, ``movements_source``, ``label_accuracy``, ``labels`` (source, per-leg
-  movement/frame counts and confidence, and with ground truth frame and movement accuracy and the
-  confusion matrix: :func:`neuromap.task.labels.label_report`), ``pooling`` (ROI, Andpool block),
-  ``priors``, ``per_loop``
+  ``backend``, ``recording``, ``movements_source``, ``label_accuracy``, ``labels``
+  (:func:`neuromap.task.labels.label_report`), ``pooling`` (ROI, Andpool block), ``priors``, ``per_loop``
 * ``summary.json`` (phase ``train``), ``activity.npz``, ``spikes.csv`` as a run directory, plus
   ``training_traces.npz`` (V, g and spikes of the first and last pass, labels, theta)
 
@@ -86,10 +83,8 @@ def training_record(res, cfg, *, backend: str, recording, truth) -> dict:
         "recording": str(recording),
         "movements_source": "ground truth" if truth is not None else "leg estimator",
         "label_accuracy": res.label_accuracy,
-        "labels": res.label_report,
-        "pooling": {"roi": list(cfg.roi) if isinstance(cfg.roi, tuple) else cfg.roi, "and_block": cfg.and_block,
-                    "body_and_block": cfg.body_and_block, "body_or_block": cfg.body_or_block,
-                    "i10_shape": list(cfg.input_shape)},
+        "labels": res.label_report, "pooling": {"roi": list(cfg.roi), "and_block": cfg.and_block,
+                                                "body_blocks": [cfg.body_and_block, cfg.body_or_block]},
         "priors": {"mode": cfg.priors, "means_rad": list(cfg.prior_means), "widths_rad": list(cfg.prior_widths)},
         "per_loop": res.per_loop,
     }

@@ -1,5 +1,5 @@
 """Training that tells the truth (issue 10): label reports, --labels truth, non-convergence as a
-failure (exit 3), bad training recordings refused (exit 2, one error line, nothing in --out), the
+failure (exit 4), bad training recordings refused (exit 2, one error line, nothing in --out), the
 issue's own timing (pause 0.1 s, cycle 1.8 s), and a handful of random robots end to end."""
 import json
 import subprocess
@@ -45,7 +45,7 @@ def test_training_json_reports_labels_per_leg_and_the_confusion_matrix(small_tra
     assert all(d["confidence"] >= 0.9 for d in lab["per_leg"])
     conf = lab["confusion"]["lit_frames"]
     assert sum(conf[i][i + 1] for i in range(6)) == sum(map(sum, conf[:6]))       # all on the diagonal
-    assert t["pooling"]["i10_shape"] == [60, 60] and t["pooling"]["and_block"] == 4   # 240 px ROI on 346x260
+    assert t["pooling"]["and_block"] == 4 and t["pooling"]["roi"][2:] == [240, 240]   # I10 60x60 on 346x260
 
 
 def test_labels_from_the_ground_truth(small_train, tmp_path):
@@ -55,17 +55,17 @@ def test_labels_from_the_ground_truth(small_train, tmp_path):
     assert json.loads((out / "training.json").read_text())["labels"]["source"] == "truth"
 
 
-def test_unconverged_training_fails_with_exit_3_and_keeps_nothing_unless_asked(small_train, tmp_path):
+def test_unconverged_training_fails_with_exit_4_and_keeps_nothing_unless_asked(small_train, tmp_path):
     from neuromap.data import data_file
     weak = tmp_path / "weak.toml"        # learning far too slow to fire any neuron in two passes
     weak.write_text(data_file("models", "hexapod_gait").read_text().replace("omega = 1.5 ", "omega = 0.001 "))
     out = tmp_path / "m"
     args = ("train", small_train, "--out", out, "--roi", "auto", "--quiet", "--max-loops", "2", "--config", weak)
     res = run_cli(*args)
-    assert res.returncode == 3 and "error: training did not converge in 2 loops" in res.stderr, res.stderr
+    assert res.returncode == 4 and "error: training did not converge in 2 loops" in res.stderr, res.stderr
     assert not out.exists()
     res = run_cli(*args, "--allow-unconverged")
-    assert res.returncode == 3 and (out / "weights.npz").is_file()
+    assert res.returncode == 4 and (out / "weights.npz").is_file()
     assert json.loads((out / "training.json").read_text())["converged"] is False
 
 
@@ -110,3 +110,54 @@ def test_the_issues_timing_trains_and_imitates(tmp_path):
         assert r.returncode == 0, r.stderr
         s = json.loads((tmp_path / f"run_{gait}" / "summary.json").read_text())["gait"]
         assert s["hit_rate"] >= 0.98 and s["false_rate"] <= 0.02, (gait, s)
+
+
+def test_paper_regime_model_takes_about_ten_loops_with_a_gradual_rise(demo_recordings, tmp_path):
+    """models/hexapod_gait_paper.toml: the paper's tau_ge and slow learning (issue 10 item 5)."""
+    out = tmp_path / "m"
+    res = run_cli("train", demo_recordings["train"], "--out", out, "--roi", "auto", "--quiet",
+                  "--config", "hexapod_gait_paper")
+    assert res.returncode == 0, res.stderr
+    t = json.loads((out / "training.json").read_text())
+    assert 7 <= t["iterations_to_converge"] <= 13, t["iterations_to_converge"]
+    hits = [p["hits"] for p in t["per_loop"]]
+    assert hits[0] == 0 and len(set(hits)) >= 3          # gradual: several levels before all 6
+    assert t["per_loop"][-1]["false_spikes"] == 0
+
+
+def test_claims_table_judges_about_ten_loops_strictly():
+    import pandas as pd
+
+    from neuromap.report.demo import _ten_loops_verdict
+    assert _ten_loops_verdict(pd.Series([1, 1]), None).startswith("differs: faster")
+    assert _ten_loops_verdict(pd.Series([9, 11]), None) == "holds"
+    assert _ten_loops_verdict(pd.Series([1.0, float("nan")]), None).startswith("fails")
+    v = _ten_loops_verdict(pd.Series([1]), {"iterations_to_converge": 10})
+    assert v.startswith("differs") and "paper-regime model converges at loop 10 (within 7-13: holds)" in v
+
+
+def test_report_population_section_reads_the_benchmark_results(tmp_path):
+    import pandas as pd
+
+    from neuromap.report.demo import _population_section
+    from neuromap.report.page import Report
+    from neuromap.workflows.population import summarise
+    pop = tmp_path / "population"
+    pop.mkdir()
+    rows = [{"seed": 0, "label_movement_accuracy": 1.0, "loops_to_converge": 1, "failure": "",
+             **{f"{g}_hit_rate": 1.0 for g in ("tripod", "wave", "ripple")},
+             **{f"{g}_false_rate": 0.0 for g in ("tripod", "wave", "ripple")}},
+            {"seed": 1, "label_movement_accuracy": 0.5, "loops_to_converge": None, "failure": "labels: 50% right",
+             **{f"{g}_hit_rate": 0.5 for g in ("tripod", "wave", "ripple")},
+             **{f"{g}_false_rate": 0.3 for g in ("tripod", "wave", "ripple")}}]
+    pd.DataFrame(rows).to_csv(pop / "robots.csv", index=False)
+    summ = summarise(rows)
+    summ.update(complete=True, planned=2, seeds_done=[0, 1], wall_s=1.0, workers=1)
+    (pop / "summary.json").write_text(json.dumps(summ))
+    assert summ["labels_fraction"] == 0.5 and not summ["labels_holds"]
+    rep = Report("t", tmp_path)
+    _population_section(rep, tmp_path)
+    tables = {b[1]: b[2] for b in rep.blocks if b[0] == "t"}
+    assert list(tables["population_targets"]["verdict"]) == ["FAILS"] * 5
+    assert list(tables["population_failures"]["seed"]) == [1]
+    rep.discard()

@@ -1,6 +1,7 @@
 """``neuromap train REC --out MODEL_DIR``: learn the leg associations from a training recording.
 
-Exit status: 0 converged; 2 bad input (one ``error:`` line, nothing written); 3 training ran but
+Exit status: 0 converged; 2 bad input (one ``error:`` line, nothing written); 3 a failure of the
+tool itself (a backend that crashed, a deadline passed); 4 training ran but
 did not converge within --max-loops (one ``error:`` line; nothing written unless
 --allow-unconverged)."""
 from __future__ import annotations
@@ -25,7 +26,7 @@ def add_parser(sub) -> None:
                    help="where the training labels come from: the model's leg estimator (default) or the "
                         "recording's ground truth file (servo logs or annotations)")
     p.add_argument("--allow-unconverged", action="store_true",
-                   help="write the model even if training did not converge (the exit status is still 3)")
+                   help="write the model even if training did not converge (the exit status is still 4)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 

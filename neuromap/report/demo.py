@@ -69,7 +69,8 @@ def _training_table(conditions, results) -> pd.DataFrame:
 
 
 def build_report(out_dir, conditions, results, validate_dirs, energy_dirs, *, elapsed_s: float,
-                 animation=None, workers: int | None = None, lava: dict | None = None) -> Path:
+                 animation=None, workers: int | None = None, lava: dict | None = None,
+                 paper_regime: dict | None = None) -> Path:
     from neuromap.config import load_model
     from neuromap.task.legs import Priors
 
@@ -92,7 +93,7 @@ also in `tables/*.csv`.""")
 
     # ---- claims -------------------------------------------------------------------------
     rep.heading("The paper's claims beside this run")
-    rep.table("claims_gait", _gait_claims(training, gait, train_stats, conditions),
+    rep.table("claims_gait", _gait_claims(training, gait, train_stats, conditions, paper_regime),
               "gait claims (energy claims are judged in the energy section)")
 
     # ---- recording ----------------------------------------------------------------------
@@ -152,6 +153,8 @@ is *false* (`neuromap.task.metrics`). Latency is from the movement's start.""")
                       "half the frame rate, `neuromap animate`): the expert's events in the ROI, the I10 image, "
                       "the six membrane potentials with their spikes, the student hexapod from above", poster=poster)
 
+    # ---- population -----------------------------------------------------------------------
+    _population_section(rep, out_dir)
     # ---- Lava mapping -------------------------------------------------------------------
     _mapping_section(rep, default)
     # ---- Lava end to end ---------------------------------------------------------------
@@ -176,7 +179,84 @@ def _ncpu() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
 
 
-def _gait_claims(training, gait, stats, conditions) -> pd.DataFrame:
+#: "about ten iterations" (paper): judged strictly as 7..13 loops; 1 loop is a difference, not "holds".
+ABOUT_TEN = (7, 13)
+
+
+def _ten_loops_verdict(conv, paper_regime) -> str:
+    """Strict verdict on "about ten iterations" for the default model's loops ``conv`` (a Series)."""
+    if not conv.notna().all():
+        return "fails (did not converge)"
+    lo, hi = ABOUT_TEN
+    if lo <= conv.min() and conv.max() <= hi:
+        return "holds"
+    how = "faster" if conv.max() < lo else "slower"
+    out = f"differs: {how} than the paper's ~10 with the default learning rates"
+    if paper_regime and paper_regime.get("iterations_to_converge") is not None:
+        k = paper_regime["iterations_to_converge"]
+        out += (f"; the paper-regime model converges at loop {k}"
+                + (" (within 7-13: holds)" if lo <= k <= hi else " (outside 7-13: differs too)"))
+    return out
+
+
+def _paper_regime_text(paper_regime) -> str:
+    if not paper_regime:
+        return ""
+    hits = [f"{p['hits']}/{p['movements']}" for p in paper_regime.get("per_loop", [])]
+    k = paper_regime.get("iterations_to_converge")
+    return (f"; models/hexapod_gait_paper.toml (tau_ge 1.2 s, slow learning): "
+            f"{'converged at loop ' + str(k) if k else 'did not converge'}, hits per loop {', '.join(hits)}")
+
+
+def population_dir(out_dir) -> Path | None:
+    """Where the population benchmark's results are: ``OUT/population`` or the checkout's
+    ``reports/population`` (benchmarks/test_bench_population.py writes them)."""
+    for d in (Path(out_dir) / "population", Path(__file__).resolve().parents[2] / "reports" / "population"):
+        if (d / "summary.json").is_file() and (d / "robots.csv").is_file():
+            return d
+    return None
+
+
+def _population_section(rep, out_dir) -> None:
+    rep.heading("Robots neuromap did not draw: the random population")
+    d = population_dir(out_dir)
+    if d is None:
+        rep.text("The population benchmark has not been run here (`benchmarks/test_bench_population.py` writes "
+                 "`reports/population/`).")
+        return
+    summ = json.loads((d / "summary.json").read_text())
+    rows = pd.read_csv(d / "robots.csv")
+    done = "" if summ.get("complete") else (f" (INCOMPLETE: {summ['robots']} of the {summ.get('planned')} planned "
+                                            f"robots ran)")
+    rep.text(f"""{summ['robots']} random robots{done} drawn from `models/robots/population.toml` (seeds
+{min(summ.get('seeds_done', [0]))}..{max(summ.get('seeds_done', [0]))}: body shape and size, hips, legs, knee bend, sweep,
+lift, sway, leg cycle 0.8-2.0 s, pause 0-1.5 s, any leg order, bright or dark, floor texture and lighting, noise
+0-5 Hz per pixel, hot pixels, sensors 346x260 to 1280x800, any pose): each renders one loop of its training
+video, trains from zero with the default pipeline (auto ROI and pooling, the clusters leg estimator, estimator
+labels, scored against the ground truth) and imitates tripod, wave and ripple re-cut from it
+(`neuromap.workflows.population`; {summ.get('wall_s', float('nan')):.0f} s on {summ.get('workers')} workers).""")
+    targets = [("label accuracy >= 98 % of movements", "labels"), ("converged within 10 loops", "loops"),
+               ("tripod >= 98 % hits, <= 2 % false", "tripod"), ("wave >= 98 % hits, <= 2 % false", "wave"),
+               ("ripple >= 98 % hits, <= 2 % false", "ripple")]
+    rep.table("population_targets", pd.DataFrame([
+        {"target (per robot)": t, "robots meeting it %": 100 * summ[f"{k}_fraction"],
+         "issue 10's bar": ">= 95 % of robots", "verdict": "holds" if summ[f"{k}_holds"] else "FAILS"}
+        for t, k in targets]), "the population against issue 10's targets")
+    src = d / "population.png"
+    if src.is_file():
+        shutil.copyfile(src, rep.figure_path("population"))
+        rep.figure("population", "distributions over the robots; dashed lines: the targets")
+    bad = rows[rows["failure"].fillna("").astype(str) != ""].copy()
+    if len(bad):
+        cols = [c for c in ("seed", "sensor", "shape", "tone", "noise_hz", "cycle_s", "pause_s", "leg_order",
+                            "label_movement_accuracy", "loops_to_converge", "failure") if c in bad.columns]
+        bad["_n"] = bad["failure"].astype(str).str.count(";")
+        worst = bad.sort_values(["_n", "seed"], ascending=[False, True])[cols].head(12)
+        rep.table("population_failures", worst, f"the worst robots ({len(bad)} of {len(rows)} miss a target) "
+                                                "and why (`robots.csv` has every robot)")
+
+
+def _gait_claims(training, gait, stats, conditions, paper_regime=None) -> pd.DataFrame:
     numpy_rows = gait[gait.backend == "numpy"]
     worst_hit = numpy_rows["hit %"].min()
     worst_false = numpy_rows["false spikes %"].max()
@@ -184,10 +264,9 @@ def _gait_claims(training, gait, stats, conditions) -> pd.DataFrame:
     s0 = stats[conditions[0].name]
     rows = [
         {"claim (paper)": "the student synchronises in about ten training iterations (~100-120 s)",
-         "measured": f"converged at loop {', '.join(str(v) for v in conv)} (all conditions)",
-         "verdict": ("fails" if not conv.notna().all() or conv.max() > 10 else
-                     "holds (within 10 loops; faster than the paper: omega lets a neuron learn within its leg's "
-                     "first movements)" if conv.max() < 5 else "holds")},
+         "measured": f"converged at loop {', '.join(str(v) for v in conv)} (all conditions, the fast default "
+                     f"model hexapod_gait)" + _paper_regime_text(paper_regime),
+         "verdict": _ten_loops_verdict(conv, paper_regime)},
         {"claim (paper)": "I10 is sparse: 1-3 lit pixels while one leg moves, noise removed",
          "measured": f"mean {s0['lit_blocks_moving_mean']:.2f} lit per moving frame (max {s0['lit_blocks_moving_max']}), "
                      f"idle mean {s0['lit_blocks_idle_mean']:.3f}",

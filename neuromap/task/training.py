@@ -8,7 +8,7 @@ which every later pass was correct; training stops after ``converged_loops`` cor
 row. Movements come from the recording's ground truth when it has one, else from the labels'
 movements. Labels come from the leg estimator or the ground truth (:mod:`neuromap.task.labels`).
 A training that did not converge is reported as such (``iterations_to_converge`` None); the
-``train`` command then exits with :data:`UNCONVERGED_EXIT` unless ``--allow-unconverged``.
+``train`` command then exits with :data:`UNCONVERGED_EXIT` (4), writing nothing unless ``--allow-unconverged``.
 """
 from __future__ import annotations
 
@@ -23,8 +23,9 @@ from neuromap.task.metrics import score
 from neuromap.preprocess import Preprocessed
 
 
-#: Exit status of ``neuromap train`` when training did not converge (bad input is 2).
-UNCONVERGED_EXIT = 3
+#: Exit status of ``neuromap train`` when training ran but did not converge (bad input is 2, a
+#: failure of the tool itself 3).
+UNCONVERGED_EXIT = 4
 
 
 @dataclass

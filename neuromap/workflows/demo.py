@@ -31,6 +31,17 @@ def _pick(d: dict, key):
     return d[key]
 
 
+def train_paper_regime(paths: dict, out) -> dict:
+    """Train the default condition's recording with ``models/hexapod_gait_paper.toml`` (the paper's
+    tau_ge and slow learning, issue 10); returns its training.json (kept even if unconverged)."""
+    import json
+
+    from neuromap.workflows.train import train_to_dir
+
+    train_to_dir(paths["train"], out, roi="auto", config="hexapod_gait_paper")
+    return json.loads((Path(out) / "training.json").read_text())
+
+
 def train_condition(cond: Condition, work: Path, paths: dict) -> Path:
     """Train (``--roi auto``) on the condition's training recording; return the model directory."""
     from neuromap.workflows.train import train_to_dir
@@ -144,8 +155,9 @@ def run(out_dir="reports", work_dir="build/demo", *, quick: bool = False,
 
         lava_f = submit("lava", lava_part, default_paths, model_f[c0], tripod, run_f[(c0, "tripod", "lava")], work) \
             if "lava" in backends else None
-        recordings, models, runs, validate_dirs, energy_dirs, animation, lava = client.gather(
-            [rec_f, model_f, run_f, val_f, en_f, anim_f, lava_f])
+        paper_f = submit("train-paper-regime", train_paper_regime, default_paths, work / "runs" / "paper_regime")
+        recordings, models, runs, validate_dirs, energy_dirs, animation, lava, paper_regime = client.gather(
+            [rec_f, model_f, run_f, val_f, en_f, anim_f, lava_f, paper_f])
     results = {c.name: {"paths": recordings[c.name], "model": Path(models[c.name]), "runs": {}} for c in conditions}
     for (name, gait, be), d in runs.items():
         results[name]["runs"][(gait, be)] = Path(d)
@@ -155,6 +167,7 @@ def run(out_dir="reports", work_dir="build/demo", *, quick: bool = False,
 
     path = build_report(out_dir, conditions, results, {g: Path(d) for g, d in validate_dirs.items()},
                         {p: Path(d) for p, d in energy_dirs.items()}, elapsed_s=time.perf_counter() - t0,
-                        animation=animation, workers=n, lava=lava)
+                        animation=animation, workers=n, lava=lava,
+                        paper_regime=paper_regime)
     _log(f"report written to {path} in {time.perf_counter() - t0:.0f} s")
     return path

@@ -245,12 +245,13 @@ def task_train(out: str, recordings: dict, model: tuple, max_loops: int | None) 
     final = Path(out)
     if not _done(final, "model.toml"):
         with staged_dir(final) as stage:
-            args = ["train", recordings["train"], "--out", stage / "model", "--roi", "auto", "--quiet"]
+            args = ["train", recordings["train"], "--out", stage / "model", "--roi", "auto", "--quiet",
+                    "--allow-unconverged"]   # an unconverged cell is measured too (training.json says so)
             if max_loops:
                 args += ["--max-loops", max_loops]
             if model:
                 args += ["--config", _model_toml(dict(model), stage / "spec.toml")]
-            run_cli(args)
+            run_cli(args, ok=(0, 4))
             for p in (stage / "model").iterdir():
                 os.replace(p, stage / p.name)
             (stage / "model").rmdir()

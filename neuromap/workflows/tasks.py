@@ -24,14 +24,15 @@ from neuromap.errors import UserError
 FRESH_PROCESS_BACKENDS = ("lava", "lava-fixed")
 
 
-def run_cli(argv, *, fresh_process: bool = False, cwd=None) -> None:
+def run_cli(argv, *, fresh_process: bool = False, cwd=None, ok=(0,)) -> None:
     """Run ``neuromap ARGV`` in this process (its :class:`UserError` propagates with its message)
     or, with ``fresh_process``, as ``python -m neuromap ARGV`` in a new process (its last
-    ``error:`` line, or its last stderr line, becomes the exception's message)."""
+    ``error:`` line, or its last stderr line, becomes the exception's message). Exit codes in
+    ``ok`` are success (``train --allow-unconverged`` exits 4 with its model written)."""
     argv = [str(a) for a in argv]
     if fresh_process:
         proc = subprocess.run([sys.executable, "-m", "neuromap", *argv], capture_output=True, text=True, cwd=cwd)
-        if proc.returncode:
+        if proc.returncode and proc.returncode not in ok:
             lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
             errs = [ln for ln in lines if ln.startswith("error: ")]
             msg = errs[-1][len("error: "):] if errs else (lines[-1] if lines else f"exit code {proc.returncode}")
@@ -41,7 +42,7 @@ def run_cli(argv, *, fresh_process: bool = False, cwd=None) -> None:
 
     args = build_parser().parse_args(argv)
     rc = args.func(args)
-    if rc:
+    if rc and rc not in ok:
         raise RuntimeError(f"neuromap {' '.join(argv)} exited with {rc}")
 
 
