@@ -1,0 +1,25 @@
+"""A handful of random robots end to end (the population benchmark's small subset, issue 10):
+draw, render one loop of the training video, train with the default pipeline, imitate tripod,
+wave and ripple re-cut from it, and meet issue 10's per-robot targets. The seeds are the first
+three of the benchmark's whose sensor is the small DAVIS346 (346x260), chosen for speed only."""
+import pytest
+
+from neuromap.events.synth.population import draw_robot
+from neuromap.workflows.population import failure_reason, run_robot
+
+SEEDS = (8, 15, 17)
+
+
+def test_the_subset_seeds_are_davis346_robots():
+    assert [draw_robot(s).sensor for s in SEEDS] == [(346, 260)] * 3
+    assert [s for s in range(18) if draw_robot(s).sensor == (346, 260)] == list(SEEDS)
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_a_random_robot_is_imitated(seed):
+    row = run_robot(seed)
+    assert row["failure"] == "", row["failure"]
+    assert row["label_movement_accuracy"] >= 0.98 and row["loops_to_converge"] <= 10
+    for g in ("tripod", "wave", "ripple"):
+        assert row[f"{g}_hit_rate"] >= 0.98 and row[f"{g}_false_rate"] <= 0.02, (g, row)
+    assert failure_reason(row) == ""
