@@ -4,6 +4,8 @@ import sys
 import zipfile
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -48,10 +50,12 @@ def _fresh_venv(tmp_path):
     return venv, env
 
 
+@pytest.mark.slow
 def test_pip_install_is_a_whole_install(tmp_path):
     """``pip install`` of the wheel into a fresh venv, then ``neuromap demo --quick`` and ``neuromap
-    validate`` from a folder outside the checkout: exit 0, no missing module. Cost: the install
-    (~40 packages; 1-2.5 min on 2 cores from a warm cache) plus one quick demo (1.5-4 min)."""
+    validate`` from a folder outside the checkout: exit 0, no missing module. Cost, measured on the
+    2 shared cores of the development machine: the install ~2.5 min and the quick demo 6-8 min at a
+    load average of 15-30 (1013 s in all at ~30); expect a fraction of that on an idle machine."""
     venv, env = _fresh_venv(tmp_path)
     away = tmp_path / "elsewhere"
     away.mkdir()

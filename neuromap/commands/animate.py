@@ -17,7 +17,7 @@ def add_parser(sub) -> None:
     p.add_argument("--step", type=int, default=1, help="show every STEP-th 40 ms frame (default 1)")
     p.add_argument("--fps", type=float, default=None, help="frames per second (default: real time)")
     p.add_argument("--dpi", type=int, default=60, help="resolution (dots per inch of an 11x3 inch figure; default 60: 660x180 pixels)")
-    p.add_argument("--poster", default=None, help="also write the first frame as a PNG here")
+    p.add_argument("--poster", default=None, help="also write a still (the shown frame with the most lit I10 pixels) as a PNG here")
     p.set_defaults(func=run)
 
 

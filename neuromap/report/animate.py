@@ -145,7 +145,7 @@ def render(run: RunData, out, *, start_s: float = 0.0, duration_s: float | None 
            fps: float | None = None, dpi: int = 60, poster=None) -> dict:
     """Write the animation of ``run`` to ``out`` (.gif or .mp4), frames ``start_s`` .. ``start_s +
     duration_s`` every ``step``-th SNN step, played at ``fps`` (default: real time). ``poster``: also
-    write the first frame as a PNG there. Returns {frames, fps, bytes}."""
+    write a PNG of the shown frame with the most lit I10 pixels there. Returns {frames, fps, bytes}."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -229,8 +229,8 @@ def render(run: RunData, out, *, start_s: float = 0.0, duration_s: float | None 
         title.set_text(f"student from above, t = {t[k]:.2f} s")
         return []
 
-    draw(ks[0])
-    if poster is not None:
+    if poster is not None:  # the shown frame where the SNN sees the most: a leg moving
+        draw(ks[int(np.argmax(run.i10[ks].reshape(len(ks), -1).sum(axis=1)))])
         with atomic_path(poster) as tmp:
             fig.savefig(tmp, dpi=dpi, format="png")
             tmp.chmod(0o644)

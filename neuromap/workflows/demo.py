@@ -98,7 +98,7 @@ def energy_of(run_dir: Path, profile: str, out: Path) -> Path:
 
 def animate_run(run_dir: Path, out: Path) -> tuple:
     """The report's animation: the first 4.8 s of a run (4 tripod steps), every second frame, at
-    low resolution (GIF ~0.2 MB), and its first frame as a poster PNG."""
+    low resolution (GIF ~0.26 MB), and a still of a leg moving as a poster PNG."""
     from neuromap.report.animate import load_run, render
 
     poster = out.with_name(out.stem + "_poster.png")
