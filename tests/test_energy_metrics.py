@@ -92,7 +92,8 @@ def test_bands_are_ordered_for_any_activity(tmp_path_factory, seed, movements):
     T = int(rng.integers(3, 12))
     s = rng.random((T, 4)) < 0.3
     sp = rng.random((T, 6)) < 0.1
-    i0 = 100 * s.sum(axis=1) + rng.integers(0, 50, T)
+    # lit I0 pixels: the lit blocks' 100 each plus scattered ones, never more than the 20x20 ROI holds
+    i0 = np.minimum(100 * s.sum(axis=1) + rng.integers(0, 50, T), 400)
     d = write_run(tmp_path_factory.mktemp("h") / "r", s, i0, sp, movements=movements,
                   events=i0 + rng.integers(0, 100, T))
     c = collect(d)
