@@ -7,15 +7,16 @@ the workload of :mod:`lava_workload` (shared with ``test_bench_lava.py``):
   LIF(6)``, 1000 steps, run in this process exactly as a Lava user writes it (build, run, stop);
   fed the I10 frames of the same workload;
 - **pipeline**: :func:`neuromap.snn.lava_float.run_pipeline` (logic Andpool, float): the same
-  1000 600x600 frames streamed packed into one Lava network (source, AndPool, Dense, CondLIF; the
-  AndPool and the neuron record I10, spikes, v and g themselves), supervised in a child process
-  group (:mod:`neuromap.lava_net.runner`);
+  1000 600x600 frames streamed packed into one Lava network (source, AndPool, and the SNN as one
+  ``DenseCondLIF`` process, synapses and neurons; the AndPool and the neuron record I10, spikes, v
+  and g themselves), supervised in a child process group (:mod:`neuromap.lava_net.runner`);
 - **ablations** (bare, in this process) that add one part of the pipeline at a time to the floor:
   ``+CondLIF`` (the paper's neuron instead of Lava's LIF), ``+packed source+AndPool`` (600x600
   frames from a generator, packed, pooled in Lava), then recording i10, spikes, v and g with
   ``+4 SpikeSinks`` (one process per port, the pipeline's first design), ``+1 TraceSink`` (one
-  process for all four, its second) or ``+self-recording`` (in the AndPool and the neuron, what the
-  pipeline builds now);
+  process for all four, its second) or ``+self-recording`` (in the AndPool and the neuron, with
+  Lava's ``Dense`` and ``CondLIF`` two processes), and ``+fused SNN`` (the same with ``Dense`` and
+  ``CondLIF`` in one ``DenseCondLIF`` process: what the pipeline builds now);
 - **parts**: build, compile, init (the runtime forks its workers), first step, the other steps
   (``marginal`` steps/s), stop; and the import of Lava in a fresh interpreter (once per command).
 
@@ -64,7 +65,7 @@ def bare(variant: str, steps: int) -> tuple[dict, float]:
     from lava.proc.io.source import RingBuffer
     from lava.proc.lif.process import LIF
 
-    from neuromap.lava_net.procs.procs import AndPool, CondLIF, PackedFrameSource, SpikeSink, TraceSink
+    from neuromap.lava_net.procs.procs import AndPool, CondLIF, DenseCondLIF, PackedFrameSource, SpikeSink, TraceSink
     from neuromap.snn.lava_float import neuron_kwargs
 
     import shutil
@@ -82,13 +83,17 @@ def bare(variant: str, steps: int) -> tuple[dict, float]:
         pool = AndPool(in_shape=(600, 600), block=10, packed=True, flat=True)
         src.s_out.connect(pool.s_in)
         port = pool.s_out
-    conn = Dense(weights=W)
-    port.connect(conn.s_in)
-    if variant == "floor":
-        neu = LIF(shape=(6,), du=0.1, dv=0.01, vth=10.0)
+    if variant == "+fused SNN":
+        neu = DenseCondLIF(weights=W, **neuron_kwargs(CFG))
+        port.connect(neu.s_in)
     else:
-        neu = CondLIF(shape=(6,), **neuron_kwargs(CFG))
-    conn.a_out.connect(neu.a_in)
+        conn = Dense(weights=W)
+        port.connect(conn.s_in)
+        if variant == "floor":
+            neu = LIF(shape=(6,), du=0.1, dv=0.01, vth=10.0)
+        else:
+            neu = CondLIF(shape=(6,), **neuron_kwargs(CFG))
+        conn.a_out.connect(neu.a_in)
     items = (("i10", port, (3600,), "int8"), ("s", neu.s_out, (6,), "int8"),
              ("v", neu.v_out, (6,), "float64"), ("g", neu.g_out, (6,), "float64")) if pool is not None else ()
     if variant == "+4 SpikeSinks":
@@ -100,7 +105,7 @@ def bare(variant: str, steps: int) -> tuple[dict, float]:
                          dtypes=[d for *_, d in items])
         for (_, p, _, _), inp in zip(items, (sink.a0, sink.a1, sink.a2, sink.a3)):
             p.connect(inp)
-    elif variant == "+self-recording":
+    elif variant in ("+self-recording", "+fused SNN"):
         pool.record("s_out", f"{tmp}/i10.npy", "int8", T)
         for key, port_name, dt in (("s", "s_out", "int8"), ("v", "v_out", "float64"), ("g", "g_out", "float64")):
             neu.record(port_name, f"{tmp}/{key}.npy", dt, T)
@@ -130,7 +135,8 @@ def pipeline(steps: int) -> float:
     return time.perf_counter() - t0
 
 
-VARIANTS = ("floor", "+CondLIF", "+packed source+AndPool", "+4 SpikeSinks", "+1 TraceSink", "+self-recording")
+VARIANTS = ("floor", "+CondLIF", "+packed source+AndPool", "+4 SpikeSinks", "+1 TraceSink", "+self-recording",
+            "+fused SNN")
 
 
 def lava_import_s() -> float:

@@ -406,6 +406,11 @@ def _nets():
                         v_reset=-0.065, refractory_steps=2, reset_conductance=False)
     alg.a_out.connect(neu.a_in)
     out.append(("floating_pt", neu))
+    src = procs.FrameSource(shape=(100,), frames=np.zeros((3, 100), bool))
+    fused = procs.DenseCondLIF(weights=np.ones((6, 100)), dt=0.04, tau=0.1, tau_ge=0.05, v_rest=-0.065, v_exc=0.0,
+                               v_thresh=-0.05, v_reset=-0.065, refractory_steps=2, reset_conductance=False)
+    src.s_out.connect(fused.s_in)
+    out.append(("floating_pt", fused))
     return out
 
 
@@ -429,4 +434,43 @@ def test_sim_config_chooses_the_models_lavas_own_search_chooses():
             assert cfg.exception_proc_model_map[p] is lava, (tag, type(p).__name__)
             seen.add(type(p).__name__)
     assert seen >= {"PackedFrameSource", "AndPool", "OrPool", "BitUnpack", "CondLIF", "RefractoryLIF", "CondLIFInt",
-                    "SpikeSink", "FrameSource", "Alg1Dense"}
+                    "SpikeSink", "FrameSource", "Alg1Dense", "DenseCondLIF"}
+
+
+def test_dense_cond_lif_is_dense_then_cond_lif_step_for_step(tmp_path):
+    """``DenseCondLIF(W)`` (synapses and neurons in one process, what a run without learning
+    builds) against Lava's ``Dense(W) -> CondLIF`` on dense random input and weights, with the
+    refractory period and the conductance reset: the same spikes, v and g at every step (the same
+    float sum, delivered one step later as Dense delivers it), and spikes at all."""
+    from lava.magma.core.run_conditions import RunSteps
+    from lava.proc.dense.process import Dense
+
+    from neuromap.lava_net.procs import procs
+
+    rng = np.random.default_rng(5)
+    T, N = 80, 300
+    frames = rng.random((T, N)) < 0.3
+    w = rng.uniform(0, 5, (6, N))
+    kw = dict(dt=0.04, tau=0.1, tau_ge=0.05, v_rest=-0.065, v_exc=0.0, v_thresh=-0.05, v_reset=-0.065,
+              refractory_steps=3, reset_conductance=True, start=1)
+    got = {}
+    for form in ("split", "fused"):
+        src = procs.FrameSource(shape=(N,), frames=frames)
+        if form == "split":
+            conn = Dense(weights=w)
+            neu = procs.CondLIF(shape=(6,), **kw)
+            src.s_out.connect(conn.s_in)
+            conn.a_out.connect(neu.a_in)
+        else:
+            neu = procs.DenseCondLIF(weights=w, **kw)
+            src.s_out.connect(neu.s_in)
+        for port in ("s_out", "v_out", "g_out"):
+            sink = procs.SpikeSink(shape=(6,), buffer=T + 1, path=tmp_path / f"{form}-{port}.npy",
+                                   dtype="int8" if port == "s_out" else "float64")
+            getattr(neu, port).connect(sink.a_in)
+        neu.run(condition=RunSteps(num_steps=T + 1), run_cfg=procs.sim_config("floating_pt", neu))
+        neu.stop()
+        got[form] = {p: np.load(tmp_path / f"{form}-{p}.npy") for p in ("s_out", "v_out", "g_out")}
+    for k in ("s_out", "v_out", "g_out"):
+        np.testing.assert_array_equal(got["fused"][k], got["split"][k], err_msg=k)
+    assert got["fused"]["s_out"].sum() > 20

@@ -116,9 +116,12 @@ def test_imitate_andpool_in_lava(demo_recordings, trained_model, numpy_tripod, t
     r = json.loads((ref / "summary.json").read_text())
     a = s["andpool"]
     assert a["form"] == (andpool or "logic") and a["ran_in"] == "lava" and a["i10_equal_host"] is True
-    # source, Andpool (1 process, or unpack + Sparse + LIF + a sink for its spikes), synapses, neurons;
-    # the logic Andpool and the neurons record their own outputs (no recorder process)
-    assert a["lava_processes"] == (4 if a["form"] == "logic" else 7), a["processes"]
+    # source, Andpool (1 process, or unpack + Sparse + LIF + a sink for its spikes), the SNN (lava:
+    # synapses and neurons in one DenseCondLIF; lava-fixed: Dense and RefractoryLIF); the logic
+    # Andpool and the neurons record their own outputs (no recorder process)
+    snn = 1 if backend == "lava" else 2
+    assert a["lava_processes"] == (2 if a["form"] == "logic" else 5) + snn, a["processes"]
+    assert ("DenseCondLIF" in a["processes"]) == (backend == "lava")
     assert "PackedFrameSource" in a["processes"]
     assert ("AndPool" in a["processes"]) == (a["form"] == "logic")
     assert r["andpool"] == {"form": "host", "ran_in": "host (numpy, neuromap.pooling)"}

@@ -98,7 +98,6 @@ def _snn_child(ctx, frames, w, cfg: ModelConfig, state: NeuronState, labels, ste
                loops: int = 1):
     from lava.magma.core.run_conditions import RunSteps
     from neuromap.lava_net.procs.procs import sim_config
-    from lava.proc.dense.process import Dense
 
     from neuromap.lava_net.procs.procs import FrameSource
     from neuromap.lava_net.procs.procs import Alg1Dense
@@ -120,12 +119,13 @@ def _snn_child(ctx, frames, w, cfg: ModelConfig, state: NeuronState, labels, ste
                          w_min=cfg.w_min, w_max=cfg.w_max, dt=cfg.dt, step0=step0, lead=0,
                          dump_path=w_path, dump_at=steps, name="alg1")
         src.label_out.connect(conn.label_in)
+        neu = CondLIF(shape=(n,), v=state.v, g=state.g, refrac=state.refrac, start=LEAD, name="neurons",
+                      **neuron_kwargs(cfg))
+        src.s_out.connect(conn.s_in)
+        conn.a_out.connect(neu.a_in)
     else:
-        conn = Dense(weights=w, name="synapses")
-    neu = CondLIF(shape=(n,), v=state.v, g=state.g, refrac=state.refrac, start=LEAD, name="neurons",
-                  **neuron_kwargs(cfg))
-    src.s_out.connect(conn.s_in)
-    conn.a_out.connect(neu.a_in)
+        neu = float_snn(w, cfg, start=LEAD, v=state.v, g=state.g, refrac=state.refrac)
+        src.s_out.connect(neu.s_in)
     rec = Recorder(ctx, steps)
     rec.own(neu, "s_out", "spikes")
     rec.own(neu, "v_out", "v", "float64")
@@ -370,6 +370,15 @@ def pool(images, block: int, op: str = "and", *, realization: str = "logic", tag
                  deadline_s=deadline_s, fraction=fraction)[(op, realization)]
 
 
+def float_snn(w, cfg: ModelConfig, *, start: int, v=None, g=None, refrac=None):
+    """The float SNN of a run (no learning): ``DenseCondLIF(W)``, Lava's ``Dense`` and the
+    conductance neuron in one process (same spikes as ``Dense -> CondLIF``, one process and its
+    per-step handshake fewer: benchmarks/README.md). Connect the I10 image to its ``s_in``."""
+    from neuromap.lava_net.procs.procs import DenseCondLIF
+
+    return DenseCondLIF(weights=w, v=v, g=g, refrac=refrac, start=start, name="neurons", **neuron_kwargs(cfg))
+
+
 def record(rec: Recorder, i10_port, pool_proc, n_i10: int, neu, traces) -> None:
     """Record a pipeline's I10 (``i10``), spikes (``spikes``) and neuron ``traces`` ((key, port,
     dtype)) in the processes that compute them: the logic Andpool and the neuron write their own
@@ -391,7 +400,7 @@ def _pipeline_child(ctx, frames, T, H, W, w, cfg: ModelConfig, realization: str,
     from lava.proc.dense.process import Dense
 
     from neuromap.lava_net.procs.procs import PackedFrameSource
-    from neuromap.lava_net.procs.procs import CondLIF, RefractoryLIF
+    from neuromap.lava_net.procs.procs import RefractoryLIF
 
     b = cfg.and_block
     n = cfg.n_neurons
@@ -401,8 +410,8 @@ def _pipeline_child(ctx, frames, T, H, W, w, cfg: ModelConfig, realization: str,
     steps = T + lead
     rec = Recorder(ctx, steps)
     if fixed_params is None:
-        conn = Dense(weights=w, name="synapses")
-        neu = CondLIF(shape=(n,), start=lead, name="neurons", **neuron_kwargs(cfg))
+        neu = float_snn(w, cfg, start=lead)
+        i10_port.connect(neu.s_in)
         traces = (("v", "v_out", "float64"), ("g", "g_out", "float64"))
     else:
         mant, m = fixed_params
@@ -410,8 +419,8 @@ def _pipeline_child(ctx, frames, T, H, W, w, cfg: ModelConfig, realization: str,
         neu = RefractoryLIF(shape=(n,), du=m["du"], dv=m["dv"], vth=m["vth"],
                             refractory_period=m["refractory_steps"], reset_current=m["reset_current"], start=lead, name="neurons")
         traces = (("v", "v_out", "int64"), ("u", "u_out", "int64"))
-    i10_port.connect(conn.s_in)
-    conn.a_out.connect(neu.a_in)
+        i10_port.connect(conn.s_in)
+        conn.a_out.connect(neu.a_in)
     record(rec, i10_port, pool_proc, (H // b) * (W // b), neu, traces)
     neu.run(condition=RunSteps(num_steps=steps), run_cfg=sim_config(tag, neu))
     out = {"spikes": rec.read("spikes", lead).astype(bool), "i10": rec.read("i10", lead_pool, T).astype(bool)}

@@ -41,7 +41,7 @@ from neuromap.config import ModelConfig
 from neuromap.errors import ToolError, UserError
 from neuromap.lava_net.runner import deadline_for, run_supervised
 from neuromap.snn.backend import SnnRun, as_weights
-from neuromap.snn.lava_float import LEAD, Recorder, _pool_procs, neuron_kwargs, record
+from neuromap.snn.lava_float import LEAD, Recorder, _pool_procs, float_snn, neuron_kwargs, record
 from neuromap.lava_net.streams import DelayedLabels, EventFrames
 from neuromap.snn.model import NeuronState
 
@@ -99,11 +99,9 @@ def _net_child(ctx, frames: EventFrames, T: int, loops: int, andpool: str, cfg: 
                              w_min=cfg.w_min, w_max=cfg.w_max, dt=cfg.dt, step0=step0, lead=lead_pool,
                              name="alg1", **dump)
             src.label_out.connect(conn.label_in)
-        else:
-            from lava.proc.dense.process import Dense
-
-            conn = Dense(weights=w, name="synapses")
-        neu = CondLIF(shape=(n,), v=v0, g=u0, refrac=r0, start=lead, name="neurons", **neuron_kwargs(cfg))
+            neu = CondLIF(shape=(n,), v=v0, g=u0, refrac=r0, start=lead, name="neurons", **neuron_kwargs(cfg))
+        else:   # synapses and neurons in one process (lava_float.float_snn)
+            conn = neu = float_snn(w, cfg, start=lead, v=v0, g=u0, refrac=r0)
         traces = (("v", "v_out", "float64"), ("g", "g_out", "float64"))
     else:
         mp = fixed["mapping"]
@@ -140,7 +138,8 @@ def _net_child(ctx, frames: EventFrames, T: int, loops: int, andpool: str, cfg: 
                                 refractory_period=mp["refractory_steps"], reset_current=mp["reset_current"], start=lead, name="neurons")
         traces = (("v", "v_out", "int64"), ("u", "u_out", "int64"))
     i10_port.connect(conn.s_in)
-    conn.a_out.connect(neu.a_in)
+    if conn is not neu:
+        conn.a_out.connect(neu.a_in)
     # recorded where computed: no recording process (one cost ~as much as the rest of the network)
     record(rec, i10_port, pool_proc, N, neu, traces)
     procs = find_processes(neu)

@@ -663,10 +663,30 @@ class CondLIF(SelfRecording, AbstractProcess):
                           else np.asarray(refrac, int))
 
 
-@implements(proc=CondLIF, protocol=LoihiProtocol)
-@requires(CPU)
-@tag("floating_pt")
-class PyCondLIFModelFloat(_RecordingModel, PyLoihiProcessModel):
+class DenseCondLIF(CondLIF):
+    """``Dense`` and ``CondLIF`` in one process: the SNN's synapses and its neurons, as one Loihi
+    core holds both (synaptic memory, dendritic sums and the neuron program).
+
+    Input: the binary I10 image on ``s_in`` (``weights.shape[1]`` inputs); each step the neurons get
+    the synaptic sum :math:`a[k] = W s[k-1]` of the *previous* step's input, exactly as Lava's
+    ``Dense`` sends it (its ``a_buff``: the dendritic accumulation of step t-1, same float sum
+    ``weights[:, s].sum(axis=1)``), then step as ``CondLIF``. So a network ``... -> Dense(W) ->
+    CondLIF`` and ``... -> DenseCondLIF(W)`` give the same spikes step for step (tested); the fused
+    one has one Lava process fewer, and each process costs Lava's per-step handshake
+    (benchmarks/README.md). ``a_in`` is unused."""
+
+    def __init__(self, *, weights: np.ndarray, **kwargs) -> None:
+        w = np.asarray(weights, dtype=float)
+        if w.ndim != 2:
+            raise ValueError(f"DenseCondLIF weights must be 2-D (neurons, inputs), got shape {w.shape}")
+        kwargs.setdefault("shape", (w.shape[0],))
+        super().__init__(**kwargs)
+        self.s_in = InPort(shape=(w.shape[1],))
+        self.weights = Var(shape=w.shape, init=w)
+        self.a_buff = Var(shape=(w.shape[0],), init=np.zeros(w.shape[0]))
+
+
+class _AbstractCondLIFModelFloat(_RecordingModel, PyLoihiProcessModel):
     """Forward-Euler conductance LIF in float64: :func:`neuromap.snn.model.neuron_step`."""
 
     a_in: PyInPort = LavaPyType(PyInPort.VEC_DENSE, float)
@@ -685,8 +705,7 @@ class PyCondLIFModelFloat(_RecordingModel, PyLoihiProcessModel):
                                 reset_conductance=p["reset_conductance"])
         self._start = p["start"]
 
-    def run_spk(self) -> None:
-        drive = self.a_in.recv()
+    def _step(self, drive) -> None:
         if self.time_step <= self._start:
             self._send("s_out", np.zeros(self.s_out.shape, dtype=bool))
             self._send("v_out", self.v)
@@ -700,6 +719,33 @@ class PyCondLIFModelFloat(_RecordingModel, PyLoihiProcessModel):
         self._send("s_out", spikes)
         self._send("v_out", self.v)
         self._send("g_out", self.g)
+
+
+@implements(proc=CondLIF, protocol=LoihiProtocol)
+@requires(CPU)
+@tag("floating_pt")
+class PyCondLIFModelFloat(_AbstractCondLIFModelFloat):
+    """``CondLIF``: the drive arrives on ``a_in`` (from ``Dense``)."""
+
+    def run_spk(self) -> None:
+        self._step(self.a_in.recv())
+
+
+@implements(proc=DenseCondLIF, protocol=LoihiProtocol)
+@requires(CPU)
+@tag("floating_pt")
+class PyDenseCondLIFModelFloat(_AbstractCondLIFModelFloat):
+    """``DenseCondLIF``: Lava's ``PyDenseModelFloat.run_spk`` (send the buffered sum, then
+    accumulate this step's input) followed by the neuron step on the sum it sent."""
+
+    s_in: PyInPort = LavaPyType(PyInPort.VEC_DENSE, bool, precision=1)
+    weights: np.ndarray = LavaPyType(np.ndarray, float)
+    a_buff: np.ndarray = LavaPyType(np.ndarray, float)
+
+    def run_spk(self) -> None:
+        drive = self.a_buff.copy()
+        self.a_buff[:] = self.weights[:, self.s_in.recv().astype(bool)].sum(axis=1)
+        self._step(drive)
 
 
 class RefractoryLIF(SelfRecording, LIF):
