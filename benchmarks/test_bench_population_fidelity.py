@@ -18,49 +18,15 @@ from __future__ import annotations
 
 import json
 import os
-import time
 from pathlib import Path
 
 
 def _run(n: int, workers: int, out: Path) -> tuple[list[dict], list[dict]]:
-    import pandas as pd
+    from population_runs import run_population
 
-    from neuromap.workflows.population import each_robot
     from neuromap.workflows.population_fidelity import RUN_COLUMNS, run_fidelity_robot, summarise
 
-    out.mkdir(parents=True, exist_ok=True)
-    robots, runs, t0 = [], [], time.perf_counter()
-
-    def write(complete: bool) -> dict:
-        pd.DataFrame(sorted(runs, key=lambda r: r["seed"]), columns=list(RUN_COLUMNS)).to_csv(out / "fidelity.csv",
-                                                                                             index=False)
-        summ = summarise(robots, runs)
-        summ.update(wall_s=round(time.perf_counter() - t0, 1), workers=workers, planned=n, complete=complete,
-                    seeds_done=[r["seed"] for r in robots], cpu_count=os.cpu_count(),
-                    load_average=list(os.getloadavg()), robot_rows=robots)
-        (out / "fidelity_summary.json").write_text(json.dumps(summ, indent=1, default=_json) + "\n")
-        return summ
-
-    crashed = lambda seed, why: {"robot": {"seed": seed, "failure": why}, "runs": []}  # noqa: E731
-    for res in each_robot(run_fidelity_robot, range(n), workers, crashed):
-        robots.append(res["robot"])
-        robots.sort(key=lambda r: r["seed"])
-        runs.extend(res["runs"])
-        write(False)
-        row = res["robot"]
-        verdicts = ", ".join(f"{k[:-6]} {'ok' if v else 'MISSES'}" for k, v in row.items() if k.endswith("_meets"))
-        print(f"[fidelity] {len(robots)}/{n} robots, {time.perf_counter() - t0:.0f} s; seed {row['seed']} "
-              f"({row.get('cpu_s', '?')} CPU s): {row['failure'] or verdicts}", flush=True)
-    write(True)
-    return robots, runs
-
-
-def _json(x):
-    import numpy as np
-
-    if isinstance(x, np.generic):
-        return x.item()
-    raise TypeError(f"not JSON: {type(x).__name__}")
+    return run_population(run_fidelity_robot, summarise, RUN_COLUMNS, n, workers, out, "fidelity", "fidelity")
 
 
 def test_population_fidelity(benchmark):

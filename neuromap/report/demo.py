@@ -227,9 +227,10 @@ def _population_candidates(out_dir) -> tuple[Path, Path]:
 def _population_section(rep, out_dir) -> None:
     rep.heading("Robots neuromap did not draw: the random population")
     _population_imitation(rep, out_dir)
-    from neuromap.report.population_fidelity import add_section, fidelity_dir
+    from neuromap.report.population_fidelity import add_section, add_training_section, fidelity_dir
 
     add_section(rep, fidelity_dir(_population_candidates(out_dir)))
+    add_training_section(rep, _population_candidates(out_dir))
 
 
 def _population_imitation(rep, out_dir) -> None:
