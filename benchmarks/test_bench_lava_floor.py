@@ -7,16 +7,19 @@ the workload of :mod:`lava_workload` (shared with ``test_bench_lava.py``):
   LIF(6)``, 1000 steps, run in this process exactly as a Lava user writes it (build, run, stop);
   fed the I10 frames of the same workload;
 - **pipeline**: :func:`neuromap.snn.lava_float.run_pipeline` (logic Andpool, float): the same
-  1000 600x600 frames streamed packed into one Lava network (source, AndPool, and the SNN as one
-  ``DenseCondLIF`` process, synapses and neurons; the AndPool and the neuron record I10, spikes, v
-  and g themselves), supervised in a child process group (:mod:`neuromap.lava_net.runner`);
+  1000 600x600 frames streamed packed into one Lava network (source, AndPool latched, and the SNN
+  as one ``DenseCondLIF`` process, synapses and neurons, without a delay of its own; the AndPool
+  and the neuron record I10, spikes, v and g themselves), supervised in a child process group
+  (:mod:`neuromap.lava_net.runner`);
 - **ablations** (bare, in this process) that add one part of the pipeline at a time to the floor:
   ``+CondLIF`` (the paper's neuron instead of Lava's LIF), ``+packed source+AndPool`` (600x600
   frames from a generator, packed, pooled in Lava), then recording i10, spikes, v and g with
   ``+4 SpikeSinks`` (one process per port, the pipeline's first design), ``+1 TraceSink`` (one
   process for all four, its second) or ``+self-recording`` (in the AndPool and the neuron, with
-  Lava's ``Dense`` and ``CondLIF`` two processes), and ``+fused SNN`` (the same with ``Dense`` and
-  ``CondLIF`` in one ``DenseCondLIF`` process: what the pipeline builds now);
+  Lava's ``Dense`` and ``CondLIF`` two processes), ``+fused SNN`` (the same with ``Dense`` and
+  ``CondLIF`` in one ``DenseCondLIF`` process) and ``+latched AndPool`` (the AndPool sending each
+  image a step later and the SNN without Dense's delay: the same timing end to end, but the SNN no
+  longer waits each step for the pooling; what the pipeline builds now);
 - **parts**: build, compile, init (the runtime forks its workers), first step, the other steps
   (``marginal`` steps/s), stop; and the import of Lava in a fresh interpreter (once per command).
 
@@ -80,11 +83,11 @@ def bare(variant: str, steps: int) -> tuple[dict, float]:
         pool = None
     else:
         src = PackedFrameSource(shape=(600, 600), frames=_frames(T), num_frames=T)
-        pool = AndPool(in_shape=(600, 600), block=10, packed=True, flat=True)
+        pool = AndPool(in_shape=(600, 600), block=10, packed=True, flat=True, latch=variant == "+latched AndPool")
         src.s_out.connect(pool.s_in)
         port = pool.s_out
-    if variant == "+fused SNN":
-        neu = DenseCondLIF(weights=W, **neuron_kwargs(CFG))
+    if variant in ("+fused SNN", "+latched AndPool"):
+        neu = DenseCondLIF(weights=W, delay=variant == "+fused SNN", **neuron_kwargs(CFG))
         port.connect(neu.s_in)
     else:
         conn = Dense(weights=W)
@@ -105,7 +108,7 @@ def bare(variant: str, steps: int) -> tuple[dict, float]:
                          dtypes=[d for *_, d in items])
         for (_, p, _, _), inp in zip(items, (sink.a0, sink.a1, sink.a2, sink.a3)):
             p.connect(inp)
-    elif variant in ("+self-recording", "+fused SNN"):
+    elif variant in ("+self-recording", "+fused SNN", "+latched AndPool"):
         pool.record("s_out", f"{tmp}/i10.npy", "int8", T)
         for key, port_name, dt in (("s", "s_out", "int8"), ("v", "v_out", "float64"), ("g", "g_out", "float64")):
             neu.record(port_name, f"{tmp}/{key}.npy", dt, T)
@@ -136,7 +139,7 @@ def pipeline(steps: int) -> float:
 
 
 VARIANTS = ("floor", "+CondLIF", "+packed source+AndPool", "+4 SpikeSinks", "+1 TraceSink", "+self-recording",
-            "+fused SNN")
+            "+fused SNN", "+latched AndPool")
 
 
 def lava_import_s() -> float:

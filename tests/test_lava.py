@@ -439,38 +439,46 @@ def test_sim_config_chooses_the_models_lavas_own_search_chooses():
 
 def test_dense_cond_lif_is_dense_then_cond_lif_step_for_step(tmp_path):
     """``DenseCondLIF(W)`` (synapses and neurons in one process, what a run without learning
-    builds) against Lava's ``Dense(W) -> CondLIF`` on dense random input and weights, with the
-    refractory period and the conductance reset: the same spikes, v and g at every step (the same
-    float sum, delivered one step later as Dense delivers it), and spikes at all."""
+    builds) against Lava's ``Dense(W) -> CondLIF`` after a k-of-b^2 AndPool, on dense random
+    frames and weights, with the refractory period and the conductance reset: the same spikes, v
+    and g at every step (the same float sum, delivered one step later as Dense delivers it); and so
+    is the pipeline's float form, a latched AndPool (its image one step later) before a
+    ``DenseCondLIF(delay=False)``, whose recorded Andpool output is the unlatched one a step later."""
     from lava.magma.core.run_conditions import RunSteps
     from lava.proc.dense.process import Dense
 
     from neuromap.lava_net.procs import procs
 
     rng = np.random.default_rng(5)
-    T, N = 80, 300
-    frames = rng.random((T, N)) < 0.3
+    T, H, b = 80, 40, 2
+    N = (H // b) ** 2
+    frames = rng.random((T, H, H)) < 0.6
     w = rng.uniform(0, 5, (6, N))
     kw = dict(dt=0.04, tau=0.1, tau_ge=0.05, v_rest=-0.065, v_exc=0.0, v_thresh=-0.05, v_reset=-0.065,
               refractory_steps=3, reset_conductance=True, start=1)
     got = {}
-    for form in ("split", "fused"):
-        src = procs.FrameSource(shape=(N,), frames=frames)
+    for form in ("split", "fused", "latched"):
+        src = procs.PackedFrameSource(shape=(H, H), frames=frames)
+        pool = procs.AndPool(in_shape=(H, H), block=b, packed=True, flat=True, threshold=3, latch=form == "latched")
+        src.s_out.connect(pool.s_in)
+        pool.record("s_out", str(tmp_path / f"{form}-i10.npy"), "int8", T + 1)
         if form == "split":
             conn = Dense(weights=w)
             neu = procs.CondLIF(shape=(6,), **kw)
-            src.s_out.connect(conn.s_in)
+            pool.s_out.connect(conn.s_in)
             conn.a_out.connect(neu.a_in)
         else:
-            neu = procs.DenseCondLIF(weights=w, **kw)
-            src.s_out.connect(neu.s_in)
+            neu = procs.DenseCondLIF(weights=w, delay=form == "fused", **kw)
+            pool.s_out.connect(neu.s_in)
         for port in ("s_out", "v_out", "g_out"):
-            sink = procs.SpikeSink(shape=(6,), buffer=T + 1, path=tmp_path / f"{form}-{port}.npy",
-                                   dtype="int8" if port == "s_out" else "float64")
-            getattr(neu, port).connect(sink.a_in)
+            neu.record(port, str(tmp_path / f"{form}-{port}.npy"), "int8" if port == "s_out" else "float64", T + 1)
         neu.run(condition=RunSteps(num_steps=T + 1), run_cfg=procs.sim_config("floating_pt", neu))
         neu.stop()
-        got[form] = {p: np.load(tmp_path / f"{form}-{p}.npy") for p in ("s_out", "v_out", "g_out")}
-    for k in ("s_out", "v_out", "g_out"):
-        np.testing.assert_array_equal(got["fused"][k], got["split"][k], err_msg=k)
+        got[form] = {p: np.load(tmp_path / f"{form}-{p}.npy") for p in ("i10", "s_out", "v_out", "g_out")}
+    for form in ("fused", "latched"):
+        for k in ("s_out", "v_out", "g_out"):
+            np.testing.assert_array_equal(got[form][k], got["split"][k], err_msg=f"{form} {k}")
     assert got["fused"]["s_out"].sum() > 20
+    i10, late = got["split"]["i10"], got["latched"]["i10"]
+    assert i10[:T].any() and not late[0].any()
+    np.testing.assert_array_equal(late[1:], i10[:T])

@@ -2,17 +2,19 @@ r"""Backend ``lava``: the SNN as Lava processes on Lava's CPU simulator, floatin
 
 The network (``Loihi2SimCfg(select_tag="floating_pt")``)::
 
-    FrameSource(I10 frames, leg labels) --s--> Dense(W) | Alg1Dense(W, Algorithm 1) --a--> CondLIF(6, records itself)
-                                  \--label-------------------^ (training only)
+    FrameSource(I10 frames) --s--> DenseCondLIF(W: Dense and CondLIF in one process, records itself)
+    FrameSource(I10 frames, leg labels) --s--> Alg1Dense(W, Algorithm 1) --a--> CondLIF(6)   (training)
+                                  \--label-------------^
 
 ``CondLIF``'s float model is the numpy reference's update, same expressions in the same order
 (:mod:`neuromap.lava_net.procs.procs`), and ``Alg1Dense`` is the reference's Algorithm 1
 (:mod:`neuromap.lava_net.procs.procs`), so spikes are identical to
 :mod:`neuromap.snn.reference` and learned weights equal it to the last bit (``train_pass`` sums
-the drive the same way the reference does; ``run`` uses Lava's own ``Dense``, whose sum may differ
-from the reference's matrix product in the last bit of v). Lava's ``Dense`` delivers on step t+1
-what it received on step t, so the neuron idles for that first step (``start=1``) and the traces
-are read from step 2 on: step k of the result is frame k, exactly like the reference.
+the drive the same way the reference does; ``run`` sums as Lava's own ``Dense`` does, which may
+differ from the reference's matrix product in the last bit of v). Lava's ``Dense`` (and
+``DenseCondLIF``) delivers on step t+1 what it received on step t, so the neuron idles for that
+first step (``start=1``) and the traces are read from step 2 on: step k of the result is frame k,
+exactly like the reference.
 
 Every network runs in a supervised child process group (:func:`neuromap.lava_net.runner.run_supervised`):
 errors come back as one-line :class:`~neuromap.lava_runner.LavaRunError` s, nothing is left
@@ -240,21 +242,25 @@ def describe(cfg: ModelConfig, w: np.ndarray) -> dict:
 # ---------------------------------------------------------------------------------------------
 # pooling and the whole pipeline in Lava
 
-def _pool_procs(H: int, W: int, b: int, op: str, realization: str, tag: str, packed_src, k: int | None = None):
+def _pool_procs(H: int, W: int, b: int, op: str, realization: str, tag: str, packed_src, k: int | None = None,
+                latch: bool = False):
     """Build the pooling stage after a (packed) source port; return (out port, lead steps, the
     pooling process when it can record its own output (logic), else None). ``k`` (Andpool): lit
-    pixels that light a block (:func:`neuromap.pooling.and_threshold`), None = b*b (the AND)."""
+    pixels that light a block (:func:`neuromap.pooling.and_threshold`), None = b*b (the AND).
+    ``latch`` (logic only): the AndPool sends each pooled image one step later (lead 1), so that
+    the SNN after it, then without a synaptic delay of its own, gets its input without waiting
+    for the pooling (:func:`float_snn`)."""
     from neuromap.lava_net.procs.procs import BitUnpack
     from neuromap.lava_net.procs.procs import AndPool, OrPool
 
     k = b * b if k is None or op != "and" else int(k)
     if realization == "logic":
         if op == "and":
-            pool = AndPool(in_shape=(H, W), block=b, packed=True, flat=True, threshold=k, name="andpool")
+            pool = AndPool(in_shape=(H, W), block=b, packed=True, flat=True, threshold=k, latch=latch, name="andpool")
         else:
-            pool = OrPool(in_shape=(H, W), block=b, packed=True, flat=True, name="orpool")
+            pool = OrPool(in_shape=(H, W), block=b, packed=True, flat=True, latch=latch, name="orpool")
         packed_src.connect(pool.s_in)
-        return pool.s_out, 0, pool
+        return pool.s_out, 1 if latch else 0, pool
     if realization != "neurons":
         raise UserError(f"pool realization must be 'logic' or 'neurons', got {realization!r}")
     import scipy.sparse as sp
@@ -370,13 +376,16 @@ def pool(images, block: int, op: str = "and", *, realization: str = "logic", tag
                  deadline_s=deadline_s, fraction=fraction)[(op, realization)]
 
 
-def float_snn(w, cfg: ModelConfig, *, start: int, v=None, g=None, refrac=None):
+def float_snn(w, cfg: ModelConfig, *, start: int, v=None, g=None, refrac=None, delay: bool = True):
     """The float SNN of a run (no learning): ``DenseCondLIF(W)``, Lava's ``Dense`` and the
     conductance neuron in one process (same spikes as ``Dense -> CondLIF``, one process and its
-    per-step handshake fewer: benchmarks/README.md). Connect the I10 image to its ``s_in``."""
+    per-step handshake fewer: benchmarks/README.md). Connect the I10 image to its ``s_in``.
+    ``delay=False`` drops Dense's one-step synaptic delay, for an input that already arrives a step
+    late (a latched AndPool, :func:`_pool_procs`): the same step-by-step timing end to end."""
     from neuromap.lava_net.procs.procs import DenseCondLIF
 
-    return DenseCondLIF(weights=w, v=v, g=g, refrac=refrac, start=start, name="neurons", **neuron_kwargs(cfg))
+    return DenseCondLIF(weights=w, delay=delay, v=v, g=g, refrac=refrac, start=start, name="neurons",
+                        **neuron_kwargs(cfg))
 
 
 def record(rec: Recorder, i10_port, pool_proc, n_i10: int, neu, traces) -> None:
@@ -405,12 +414,16 @@ def _pipeline_child(ctx, frames, T, H, W, w, cfg: ModelConfig, realization: str,
     b = cfg.and_block
     n = cfg.n_neurons
     src = PackedFrameSource(shape=(H, W), frames=frames, num_frames=T, name="frames")
-    i10_port, lead_pool, pool_proc = _pool_procs(H, W, b, "and", realization, tag, src.s_out, cfg.and_threshold)
-    lead = lead_pool + LEAD
+    # float: the logic AndPool latched, the SNN without its own delay (the same timing, the stages
+    # in parallel: benchmarks/README.md)
+    latch = fixed_params is None and realization == "logic"
+    i10_port, lead_pool, pool_proc = _pool_procs(H, W, b, "and", realization, tag, src.s_out, cfg.and_threshold,
+                                                 latch=latch)
+    lead = lead_pool + (0 if latch else LEAD)
     steps = T + lead
     rec = Recorder(ctx, steps)
     if fixed_params is None:
-        neu = float_snn(w, cfg, start=lead)
+        neu = float_snn(w, cfg, start=lead, delay=not latch)
         i10_port.connect(neu.s_in)
         traces = (("v", "v_out", "float64"), ("g", "g_out", "float64"))
     else:

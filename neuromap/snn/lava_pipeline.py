@@ -16,7 +16,9 @@ For ``imitate``, ``train`` and ``validate`` with a Lava backend and ``--andpool 
   Lava ``LIF`` per 10x10 block behind Lava's ``Sparse`` (one step later); see
   :func:`neuromap.snn.lava_float.pool`. ``--andpool host`` is the explicit alternative: numpy pools
   on the host (:mod:`neuromap.preprocess`) and the Lava network starts at the I10 frames.
-- **SNN**: float (``lava``: ``Dense`` + ``CondLIF``, or ``Alg1Dense`` learning Algorithm 1) or
+- **SNN**: float (``lava``: ``DenseCondLIF``, Lava's ``Dense`` and ``CondLIF`` in one process,
+  after a latched logic AndPool that holds the synaptic delay instead of Dense; or ``Alg1Dense`` +
+  ``CondLIF`` learning Algorithm 1) or
   fixed point (``lava-fixed``: the Loihi 1 CUBA mapping, ``Dense`` + ``RefractoryLIF``, or Lava's
   learning engine ``LearningDense`` + ``LabelLIF``), as in :mod:`neuromap.snn.lava_float` and
   :mod:`neuromap.snn.lava_fixed`; every delay the Andpool adds is absorbed (the neuron idles for
@@ -73,15 +75,18 @@ def _net_child(ctx, frames: EventFrames, T: int, loops: int, andpool: str, cfg: 
     n, N = cfg.n_neurons, (H // b) * (W // b)
     tag = "fixed_pt" if fixed is not None else "floating_pt"
     learn = labels is not None
-    lead_pool = 0 if andpool == "logic" else 1
+    # a float run without learning: the logic AndPool latched and the SNN without its own delay
+    # (lava_float.float_snn: the same timing, the stages in parallel)
+    latch = fixed is None and not learn and andpool == "logic"
+    lead_pool = 0 if andpool == "logic" and not latch else 1
     total = T * loops
-    lead = lead_pool + LEAD
+    lead = lead_pool + (0 if latch else LEAD)
     steps = total + lead
     frames.tail = lead_pool  # the source also sends the steps the labels are delayed by
     lab = None if not learn else DelayedLabels(labels, loops, lead_pool)
     src = PackedFrameSource(shape=(H, W), frames=frames, num_frames=total + lead_pool, labels=lab,
                             label_width=n if fixed is not None else 1, name="frames")
-    i10_port, lp, pool_proc = _pool_procs(H, W, b, "and", andpool, tag, src.s_out, cfg.and_threshold)
+    i10_port, lp, pool_proc = _pool_procs(H, W, b, "and", andpool, tag, src.s_out, cfg.and_threshold, latch=latch)
     assert lp == lead_pool
     # a session is read after each pass: pass p ends at time step lead + (p + 1) T
     rec = Recorder(ctx, steps, flush_every=T if session else 0, flush_offset=lead)
@@ -101,7 +106,7 @@ def _net_child(ctx, frames: EventFrames, T: int, loops: int, andpool: str, cfg: 
             src.label_out.connect(conn.label_in)
             neu = CondLIF(shape=(n,), v=v0, g=u0, refrac=r0, start=lead, name="neurons", **neuron_kwargs(cfg))
         else:   # synapses and neurons in one process (lava_float.float_snn)
-            conn = neu = float_snn(w, cfg, start=lead, v=v0, g=u0, refrac=r0)
+            conn = neu = float_snn(w, cfg, start=lead, v=v0, g=u0, refrac=r0, delay=not latch)
         traces = (("v", "v_out", "float64"), ("g", "g_out", "float64"))
     else:
         mp = fixed["mapping"]

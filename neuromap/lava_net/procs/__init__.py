@@ -8,7 +8,8 @@ ProcessModels (docs/design.md sec. 4), so this folder holds one module, :mod:`.p
   ``.npy`` file) and ``SelfRecording`` (neuromap's processes write their own out-ports to ``.npy``
   files: no sink process, no per-step handshake for recording);
 - ``AndPool`` / ``OrPool`` as logic;
-- ``CondLIF`` (the paper's conductance neuron, ``floating_pt``) and ``RefractoryLIF`` (Loihi's
+- ``CondLIF`` (the paper's conductance neuron, ``floating_pt``), ``DenseCondLIF`` (Dense and CondLIF in one
+  process, for runs without learning) and ``RefractoryLIF`` (Loihi's
   integer CUBA LIF with a refractory delay, ``fixed_pt``; also a float model);
 - ``Alg1Dense`` (Algorithm 1 as a plastic dense connection, float), ``LabelLIF`` (a learning
   neuron whose third factor is the leg label) and ``PyLearningDenseModelBitApproxFast`` (Lava's

@@ -37,7 +37,10 @@ with ``threshold`` k (:func:`neuromap.pooling.and_threshold`; None or :math:`b^2
 :math:`\bigwedge_{u,v<b} I[bi+u,\,bj+v]`), computed in the same time step the image arrives (no delay). Input: the image ``in_shape``
 (``bool``/0-1), or with ``packed=True`` its ``np.packbits`` (``uint8``, from
 ``PackedFrameSource``). Output: the pooled image ``(H//b, W//b)``, or flat ``((H//b)*(W//b),)``
-with ``flat=True`` (ready for ``Dense``).
+with ``flat=True`` (ready for ``Dense``). With ``latch=True`` each step sends the image pooled in
+the step before (zeros in the first) and then pools the one arriving: a register after the logic,
+one step of delay, so that the process after it gets its input at the start of the step instead of
+waiting for the pooling (the float pipeline: :func:`neuromap.snn.lava_float.float_snn`).
 
 The same operation as neurons (one neuron per block, unit weights, threshold just under k for
 AND, just over 0 for OR) is built from Lava's own ``Sparse`` and ``LIF`` in
@@ -48,6 +51,8 @@ AND, just over 0 for OR) is built from Lava's own ``Sparse`` and ``LIF`` in
 ``CondLIF`` (``floating_pt``) runs :func:`neuromap.snn.model.neuron_step` (the one definition of
 the neuron, equations in :mod:`neuromap.snn.model`) on its own Vars, with the drive :math:`a[k]`
 arriving on ``a_in`` (the synaptic sum :math:`W s` of the frame this step stands for).
+``DenseCondLIF`` is ``Dense`` and ``CondLIF`` in one process (its ``s_in`` takes the binary input;
+Dense's buffered sum, or with ``delay=False`` the sum of this step's input).
 
 ``RefractoryLIF`` extends Lava's ``LIF`` (current-based, Loihi's neuron) with Loihi's refractory
 delay. ``fixed_pt`` extends Lava's bit-accurate ``PyLifModelBitAcc`` (24-bit u and v, 12-bit
@@ -502,7 +507,8 @@ class _RecordingModel:
 
 class _BlockPool(SelfRecording, AbstractProcess):
     def __init__(self, *, in_shape: ty.Tuple[int, int], block: int, packed: bool = False,
-                 flat: bool = False, threshold: ty.Optional[int] = None, name: ty.Optional[str] = None) -> None:
+                 flat: bool = False, threshold: ty.Optional[int] = None, latch: bool = False,
+                 name: ty.Optional[str] = None) -> None:
         H, W = (int(s) for s in in_shape)
         b = int(block)
         if b < 1 or H < b or W < b:
@@ -511,7 +517,8 @@ class _BlockPool(SelfRecording, AbstractProcess):
         if not 1 <= k <= b * b or (k != b * b and not isinstance(self, AndPool)):
             raise ValueError(f"{type(self).__name__}: threshold {threshold!r} is not in 1..{b * b} (AndPool only)")
         out_shape = (H // b, W // b)
-        super().__init__(in_shape=(H, W), block=b, packed=bool(packed), flat=bool(flat), threshold=k, name=name)
+        super().__init__(in_shape=(H, W), block=b, packed=bool(packed), flat=bool(flat), threshold=k,
+                         latch=bool(latch), name=name)
         self.out_shape = out_shape
         self.s_in = InPort(shape=((H * W + 7) // 8,) if packed else (H, W))
         self.s_out = OutPort(shape=(out_shape[0] * out_shape[1],) if flat else out_shape)
@@ -592,20 +599,30 @@ class _AbstractPoolModel(_RecordingModel, PyLoihiProcessModel):
         self._packed = proc_params["packed"]
         self._flat = proc_params["flat"]
         self._k = proc_params["threshold"]
+        self._latch = proc_params.get("latch", False)
+        self._held = None
 
     def run_spk(self) -> None:
-        x = self.s_in.recv()
+        if not self._latch:
+            self._send("s_out", self._pool(self.s_in.recv()))
+            return
+        # latched: send the image pooled in the step before, then pool this step's (so the next
+        # process gets its input at once instead of waiting for this step's pooling)
+        if self._held is None:
+            self._held = np.zeros(self.s_out.shape, dtype=bool)
+        self._send("s_out", self._held)
+        self._held = self._pool(self.s_in.recv())
+
+    def _pool(self, x) -> np.ndarray:
         b = self._b
         if self._k < b * b:   # k-of-b*b: count each block's lit pixels
             img = (np.unpackbits(np.asarray(x, dtype=np.uint8), count=self._H * self._W) if self._packed
                    else (np.asarray(x).reshape(-1) != 0).view(np.uint8))
             out = count_blocks(img.reshape(self._H, self._W), b) >= self._k
-            self._send("s_out", out.reshape(-1) if self._flat else out)
-            return
+            return out.reshape(-1) if self._flat else out
         if self._packed and self._W % 8 == 0:
             out = pool_packed(x, self._H, self._W, self._b, self._all)
-            self._send("s_out", out.reshape(-1) if self._flat else out)
-            return
+            return out.reshape(-1) if self._flat else out
         if self._packed:
             img = np.unpackbits(np.asarray(x, dtype=np.uint8), count=self._H * self._W).reshape(self._H, self._W)
         else:
@@ -615,7 +632,7 @@ class _AbstractPoolModel(_RecordingModel, PyLoihiProcessModel):
         # rows of each block first, then columns: ~5x faster than .all(axis=(1, 3)) on 600x600
         rows = red(img[: h * b, : w * b].reshape(h, b, w * b), axis=1)
         out = red(rows.reshape(h, w, b), axis=2).astype(bool)
-        self._send("s_out", out.reshape(-1) if self._flat else out)
+        return out.reshape(-1) if self._flat else out
 
 
 @implements(proc=AndPool, protocol=LoihiProtocol)
@@ -675,12 +692,13 @@ class DenseCondLIF(CondLIF):
     one has one Lava process fewer, and each process costs Lava's per-step handshake
     (benchmarks/README.md). ``a_in`` is unused."""
 
-    def __init__(self, *, weights: np.ndarray, **kwargs) -> None:
+    def __init__(self, *, weights: np.ndarray, delay: bool = True, **kwargs) -> None:
         w = np.asarray(weights, dtype=float)
         if w.ndim != 2:
             raise ValueError(f"DenseCondLIF weights must be 2-D (neurons, inputs), got shape {w.shape}")
         kwargs.setdefault("shape", (w.shape[0],))
         super().__init__(**kwargs)
+        self.proc_params.overwrite("delay", bool(delay))
         self.s_in = InPort(shape=(w.shape[1],))
         self.weights = Var(shape=w.shape, init=w)
         self.a_buff = Var(shape=(w.shape[0],), init=np.zeros(w.shape[0]))
@@ -743,6 +761,9 @@ class PyDenseCondLIFModelFloat(_AbstractCondLIFModelFloat):
     a_buff: np.ndarray = LavaPyType(np.ndarray, float)
 
     def run_spk(self) -> None:
+        if not self.proc_params.get("delay", True):   # the input already arrives a step late (a latched AndPool)
+            self._step(self.weights[:, self.s_in.recv().astype(bool)].sum(axis=1))
+            return
         drive = self.a_buff.copy()
         self.a_buff[:] = self.weights[:, self.s_in.recv().astype(bool)].sum(axis=1)
         self._step(drive)
