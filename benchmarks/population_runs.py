@@ -44,6 +44,23 @@ def run_population(fn, summarise, columns, n: int, workers: int, out: Path, stem
     return robots, runs
 
 
+def benchmark_population(benchmark, fn, summarise, columns, stem: str, tag: str, env: str, default_n: int):
+    """A population benchmark's common part: N robots (``NEUROMAP_<env>_N``, default ``default_n``)
+    on ``NEUROMAP_<env>_WORKERS`` (default 2) workers into ``NEUROMAP_<env>_OUT`` (default
+    ``reports/population/``), one pytest-benchmark round; checks every seed ran and the files are
+    complete. Returns (robots, runs, summary)."""
+    n = int(os.environ.get(f"NEUROMAP_{env}_N", str(default_n)))
+    workers = int(os.environ.get(f"NEUROMAP_{env}_WORKERS", "2"))
+    out = Path(os.environ.get(f"NEUROMAP_{env}_OUT", Path(__file__).resolve().parents[1] / "reports" / "population"))
+    robots, runs = benchmark.pedantic(run_population, args=(fn, summarise, columns, n, workers, out, stem, tag),
+                                      rounds=1, iterations=1)
+    assert sorted(r["seed"] for r in robots) == list(range(n))
+    summ = json.loads((out / f"{stem}_summary.json").read_text())
+    assert summ["complete"] and (out / f"{stem}.csv").is_file()
+    benchmark.extra_info.update({k: v for k, v in summ.items() if k != "robot_rows"})
+    return robots, runs, summ
+
+
 def to_json(x):
     import numpy as np
 

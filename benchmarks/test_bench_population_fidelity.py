@@ -16,28 +16,14 @@ against its bar, and per robot its row). The demo's report shows them.
 """
 from __future__ import annotations
 
-import json
-import os
-from pathlib import Path
 
-
-def _run(n: int, workers: int, out: Path) -> tuple[list[dict], list[dict]]:
-    from population_runs import run_population
+def test_population_fidelity(benchmark):
+    from population_runs import benchmark_population
 
     from neuromap.workflows.population_fidelity import RUN_COLUMNS, run_fidelity_robot, summarise
 
-    return run_population(run_fidelity_robot, summarise, RUN_COLUMNS, n, workers, out, "fidelity", "fidelity")
-
-
-def test_population_fidelity(benchmark):
-    n = int(os.environ.get("NEUROMAP_FID_N", "40"))
-    workers = int(os.environ.get("NEUROMAP_FID_WORKERS", "2"))
-    out = Path(os.environ.get("NEUROMAP_FID_OUT", Path(__file__).resolve().parents[1] / "reports" / "population"))
-    robots, runs = benchmark.pedantic(_run, args=(n, workers, out), rounds=1, iterations=1)
-    assert sorted(r["seed"] for r in robots) == list(range(n))
-    summ = json.loads((out / "fidelity_summary.json").read_text())
-    assert summ["complete"] and (out / "fidelity.csv").is_file()
-    benchmark.extra_info.update({k: v for k, v in summ.items() if k != "robot_rows"})
+    robots, runs, summ = benchmark_population(benchmark, run_fidelity_robot, summarise, RUN_COLUMNS, "fidelity",
+                                              "fidelity", "FID", 40)
     print(f"[fidelity] {summ['compared_robots']} of {summ['robots']} robots compared (refused: {summ['refused']}, "
           f"crashed: {summ['crashed']}); {summ['cpu_s']:.0f} CPU s in all, {summ['wall_s']:.0f} s wall")
     for b, s in summ["backends"].items():

@@ -15,25 +15,14 @@ fraction and the verdict against its bar).
 """
 from __future__ import annotations
 
-import json
-import os
-from pathlib import Path
-
 
 def test_population_lava_training(benchmark):
-    from population_runs import run_population
+    from population_runs import benchmark_population
 
     from neuromap.workflows.population_training import COLUMNS, TRAIN_BACKENDS, run_training_robot, summarise
 
-    n = int(os.environ.get("NEUROMAP_TRAIN_N", "20"))
-    workers = int(os.environ.get("NEUROMAP_TRAIN_WORKERS", "2"))
-    out = Path(os.environ.get("NEUROMAP_TRAIN_OUT", Path(__file__).resolve().parents[1] / "reports" / "population"))
-    robots, runs = benchmark.pedantic(run_population, args=(run_training_robot, summarise, COLUMNS, n, workers, out,
-                                                            "lava_training", "lava-training"), rounds=1, iterations=1)
-    assert sorted(r["seed"] for r in robots) == list(range(n))
-    summ = json.loads((out / "lava_training_summary.json").read_text())
-    assert summ["complete"] and (out / "lava_training.csv").is_file()
-    benchmark.extra_info.update({k: v for k, v in summ.items() if k != "robot_rows"})
+    robots, runs, summ = benchmark_population(benchmark, run_training_robot, summarise, COLUMNS, "lava_training",
+                                              "lava-training", "TRAIN", 20)
     print(f"[lava-training] {summ['compared_robots']} of {summ['robots']} robots compared (refused: "
           f"{summ['refused']}, crashed: {summ['crashed']}); {summ['wall_s']:.0f} s wall")
     for b, s in summ["backends"].items():
