@@ -690,7 +690,9 @@ class DenseCondLIF(CondLIF):
     ``weights[:, s].sum(axis=1)``), then step as ``CondLIF``. So a network ``... -> Dense(W) ->
     CondLIF`` and ``... -> DenseCondLIF(W)`` give the same spikes step for step (tested); the fused
     one has one Lava process fewer, and each process costs Lava's per-step handshake
-    (benchmarks/README.md). ``a_in`` is unused."""
+    (benchmarks/README.md). With ``delay=False`` the neurons get :math:`W s[k]` of this step's
+    input instead, for an input that already arrives a step late (a latched ``AndPool``: the same
+    timing end to end, tested). ``a_in`` is unused."""
 
     def __init__(self, *, weights: np.ndarray, delay: bool = True, **kwargs) -> None:
         w = np.asarray(weights, dtype=float)
