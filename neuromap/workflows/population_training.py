@@ -60,49 +60,55 @@ def meets(row: dict) -> bool:
     return ok and (bool(row["w_identical"]) if row["target"] == "identical" else True)
 
 
-def _gait_scores(tr, gait: str, backend: str, w_lava, andpool: str) -> dict:
-    """Hits and false spikes of one gait: numpy with the numpy weights, ``backend`` with its own."""
+class _RobotInputs:
+    """What every Lava backend of one robot is given, made once: the robot trained on numpy
+    (``tr``), its training video again (``rec``, ``truth``, ``pre``: the same seed gives the same
+    events), and per gait the test recording and numpy's score with the numpy weights."""
+
+    def __init__(self, rob, seed: int, tr, train_loops: int, gaits):
+        from neuromap.events.synth.robot import render_robot
+        from neuromap.preprocess import preprocess
+        from neuromap.task.metrics import score
+        from neuromap.workflows.population import gait_input
+
+        self.seed, self.tr = seed, tr
+        self.rec, self.truth = render_robot(rob, "train", train_loops, seed)
+        self.pre = preprocess(self.rec, tr.cfg, tr.roi)
+        self.gaits = {}
+        for gait in gaits:
+            rec, truth, pre = gait_input(tr, gait)
+            ref = score(np.asarray(tr.backend.run(pre.flat, tr.result.w, tr.cfg).spikes, bool), truth.movements,
+                        tr.cfg.dt)
+            self.gaits[gait] = (rec, truth, pre, ref)
+
+
+def train_in_lava(inputs: _RobotInputs, backend: str, *, andpool: str = "logic") -> dict:
+    """One robot x Lava backend row (:data:`COLUMNS`)."""
+    from neuromap.lava_net.runner import DeadlinePassed
     from neuromap.snn.lava_pipeline import backend_for
     from neuromap.task.metrics import score
-    from neuromap.workflows.population import gait_input
-
-    rec, truth, pre = gait_input(tr, gait)
-    ref = score(np.asarray(tr.backend.run(pre.flat, tr.result.w, tr.cfg).spikes, bool), truth.movements, tr.cfg.dt)
-    be, _ = backend_for(backend, rec, pre, tr.cfg, andpool)
-    got = score(np.asarray(be.run(pre.flat, w_lava, tr.cfg).spikes, bool), truth.movements, tr.cfg.dt)
-    return {f"{gait}_movements": ref.movements, f"{gait}_numpy_hits": ref.hits, f"{gait}_hits": got.hits,
-            f"{gait}_numpy_false": ref.false_spikes, f"{gait}_false": got.false_spikes}
-
-
-def train_in_lava(rob, seed: int, tr, backend: str, *, andpool: str = "logic", train_loops: int = 1,
-                  gaits=GAITS) -> dict:
-    """One robot x Lava backend row (:data:`COLUMNS`), ``tr`` the robot trained on numpy."""
-    from neuromap.events.synth.robot import render_robot
-    from neuromap.lava_net.runner import DeadlinePassed
-    from neuromap.preprocess import preprocess
-    from neuromap.snn.lava_pipeline import backend_for
     from neuromap.task.training import train
 
+    tr = inputs.tr
     c0, t0 = _cpu(), time.perf_counter()
     w_np = np.asarray(tr.result.w, np.float64)
-    row = {"seed": seed, "backend": backend, "andpool": andpool, "target": target_of(backend),
+    row = {"seed": inputs.seed, "backend": backend, "andpool": andpool, "target": target_of(backend),
            "numpy_loops": tr.result.iterations_to_converge, "w_scale": float(np.abs(w_np).max()), "error": ""}
     try:
-        rec, truth = render_robot(rob, "train", train_loops, seed)
-        pre = preprocess(rec, tr.cfg, tr.roi)
-        be, _ = backend_for(backend, rec, pre, tr.cfg, andpool)
-        res = train(pre, tr.cfg, be, movements=truth.movements)
-        del rec, pre
+        be, _ = backend_for(backend, inputs.rec, inputs.pre, tr.cfg, andpool)
+        res = train(inputs.pre, tr.cfg, be, movements=inputs.truth.movements)
         row["train_wall_s"] = round(time.perf_counter() - t0, 2)
         w = np.asarray(res.w, np.float64)
         row.update(loops=res.iterations_to_converge, same_loops=res.iterations_to_converge == tr.result.iterations_to_converge,
                    w_identical=bool(w.shape == w_np.shape and np.array_equal(w, w_np)),
                    w_max_abs_diff=float(np.abs(w - w_np).max()) if w.shape == w_np.shape else float("nan"))
         same = True
-        for gait in gaits:
-            g = _gait_scores(tr, gait, backend, res.w, andpool)
-            row.update(g)
-            same &= g[f"{gait}_hits"] == g[f"{gait}_numpy_hits"] and g[f"{gait}_false"] == g[f"{gait}_numpy_false"]
+        for gait, (rec, truth, pre, ref) in inputs.gaits.items():
+            be, _ = backend_for(backend, rec, pre, tr.cfg, andpool)
+            got = score(np.asarray(be.run(pre.flat, res.w, tr.cfg).spikes, bool), truth.movements, tr.cfg.dt)
+            row.update({f"{gait}_movements": ref.movements, f"{gait}_numpy_hits": ref.hits, f"{gait}_hits": got.hits,
+                        f"{gait}_numpy_false": ref.false_spikes, f"{gait}_false": got.false_spikes})
+            same &= got.hits == ref.hits and got.false_spikes == ref.false_spikes
         row["same_gait_scores"] = bool(same)
     except DeadlinePassed:
         raise
@@ -129,12 +135,14 @@ def run_training_robot(seed: int, *, backends=TRAIN_BACKENDS, andpool: str = "lo
     rows = []
     try:
         tr = train_robot(rob, seed, row, train_loops=train_loops, config=config)
+        inputs = _RobotInputs(rob, seed, tr, train_loops, gaits)
     except UserError as exc:
         row["failure"] = f"refused: {exc}"
     else:
         for b in backends:
-            rows.append(train_in_lava(rob, seed, tr, b, andpool=andpool, train_loops=train_loops, gaits=gaits))
+            rows.append(train_in_lava(inputs, b, andpool=andpool))
             row[f"{b}_meets"] = rows[-1]["meets_target"]
+        del inputs
     row["cpu_s"] = round(_cpu() - c0, 2)
     row["wall_s"] = round(time.perf_counter() - t0, 2)
     return {"robot": row, "runs": rows}

@@ -762,8 +762,12 @@ class PyDenseCondLIFModelFloat(_AbstractCondLIFModelFloat):
     weights: np.ndarray = LavaPyType(np.ndarray, float)
     a_buff: np.ndarray = LavaPyType(np.ndarray, float)
 
+    def __init__(self, proc_params):
+        super().__init__(proc_params)
+        self._delay = proc_params.get("delay", True)
+
     def run_spk(self) -> None:
-        if not self.proc_params.get("delay", True):   # the input already arrives a step late (a latched AndPool)
+        if not self._delay:   # the input already arrives a step late (a latched AndPool)
             self._step(self.weights[:, self.s_in.recv().astype(bool)].sum(axis=1))
             return
         drive = self.a_buff.copy()
