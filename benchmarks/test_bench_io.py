@@ -132,7 +132,10 @@ def _library(ext: str, p: Path) -> int:
     if ext in (".dat", ".raw"):
         from expelliarmus import Wizard
 
-        w = Wizard(encoding="dat" if ext == ".dat" else "evt2", fpath=p, chunk_size=1_000_000, buff_size=1 << 20)
+        from neuromap.events.io._worker import EXPELLIARMUS_BUFFER   # its fastest setting, as neuromap's
+
+        w = Wizard(encoding="dat" if ext == ".dat" else "evt2", fpath=p, chunk_size=1_000_000,
+                   buff_size=EXPELLIARMUS_BUFFER)
         return sum(len(a) for a in w.read_chunk())
     import evt3
 

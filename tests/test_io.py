@@ -10,6 +10,8 @@ import sys
 import h5py
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from neuromap.events import io
 from neuromap.cli import main
@@ -958,9 +960,135 @@ def test_output_chunks_are_reused_only_when_nobody_holds_them(tmp_path, ext):
     seen = set()
     for c in io.iter_chunks(p, 1000):
         seen.add(c.__array_interface__["data"][0])
-    assert len(seen) <= io.ChunkPool.KEEP
+    # (DAT's full chunks are the decoder's shared-memory slots themselves, lent and given back)
+    assert len(seen) <= (_sandbox.N_SLOTS if ext == ".dat" else io.ChunkPool.KEEP)
     kept = list(io.iter_chunks(p, 1000))
     np.testing.assert_array_equal(np.concatenate(kept), ev)
     assert len({c.__array_interface__["data"][0] for c in kept}) == len(kept)
     views = [c["t"] for c in io.iter_chunks(p, 1000)]       # views hold their chunk
     np.testing.assert_array_equal(np.concatenate(views), ev["t"])
+
+
+# ------------------------------------------------------------------ DAT / EVT2 chunks lent from shared memory
+def _native(tmp_path, enc: str, ev: np.ndarray, name: str, sensor=SENSOR) -> "Path":
+    """``ev`` (any t, x, y, p values, expelliarmus' record) saved by expelliarmus as DAT or EVT2
+    with a header that gives ``sensor``."""
+    from expelliarmus import Wizard
+
+    tmp = tmp_path / f"tmp_{name}"
+    Wizard(encoding=enc).save(tmp, ev)
+    data = tmp.read_bytes()
+    _, body, _ = prophesee._header_lines(data, stop_at_end=False)
+    W, H = sensor
+    hdr = (f"% Version 2\n% Width {W}\n% Height {H}\n" if enc == "dat"
+           else f"% evt 2.0\n% geometry {W}x{H}\n% end\n").encode()
+    out = tmp_path / name
+    out.write_bytes(hdr + data[body:])
+    return out
+
+
+def _records(ev: np.ndarray) -> np.ndarray:
+    out = np.zeros(ev.size, np.dtype([("t", "<i8"), ("x", "<i2"), ("y", "<i2"), ("p", "u1")], align=True))
+    for f in "txyp":
+        out[f] = ev[f]
+    return out
+
+
+def _lent(chunk: np.ndarray) -> bool:
+    """Whether a chunk lies in a decoder's shared memory (a view of a slot, no copy)."""
+    return chunk.base is not None and chunk.base.dtype == np.uint8 and not chunk.base.flags.owndata
+
+
+@pytest.mark.parametrize("ext", (".dat", ".raw"))
+def test_dat_evt2_chunks_are_lent_from_shared_memory_and_stay_valid(tmp_path, ext):
+    """Full chunks of DAT and EVT2 (expelliarmus' records, EVENT_DTYPE's layout) are the decoder's
+    shared memory itself, checked in place. A slot goes back to the decoder only once nobody holds
+    the chunk: chunks kept while the same worker decodes other files, or after the stream was
+    abandoned (its worker killed), keep their events."""
+    ev = _events(12_000, t_max=10_000_000)
+    p = _write(tmp_path, Recording(ev, SENSOR, None), ext)
+    q = _write(tmp_path, Recording(_events(12_000, seed=9, t_max=10_000_000), SENSOR, None), ext, name="other")
+    chunks = [c.copy() if _lent(c) else None for c in io.iter_chunks(p, 1000)]
+    assert all(c is not None for c in chunks)                  # every chunk lent (12 full ones)
+    np.testing.assert_array_equal(np.concatenate(chunks), ev)
+    kept = list(io.iter_chunks(p, 1000))                       # kept: at most MAX_LENT stay lent
+    assert 1 <= sum(_lent(c) for c in kept) <= _sandbox.MAX_LENT
+    for _ in range(3):
+        assert len(io.read_recording(q)) == 12_000              # other files through the same workers
+        for c in io.iter_chunks(q, 1000):
+            pass
+    np.testing.assert_array_equal(np.concatenate(kept), ev)
+    it = io.iter_chunks(p, 1000)
+    first, second = next(it), next(it)
+    it.close()                                                  # abandoned: the worker is killed
+    for c in io.iter_chunks(q, 1000):
+        pass
+    np.testing.assert_array_equal(np.concatenate([first, second]), ev[:2000])
+    rec = io.read_recording(p)                                  # a recording owns its events
+    assert rec.events.flags.owndata and not _lent(rec.events)
+    del kept, first, second, c
+    seen = {c.__array_interface__["data"][0] for c in io.iter_chunks(p, 1000)}
+    assert len(seen) <= _sandbox.N_SLOTS                        # the slots came back
+
+
+@pytest.mark.parametrize("enc,ext", (("dat", ".dat"), ("evt2", ".raw")))
+def test_lent_chunks_are_refused_as_the_packed_ones_are(tmp_path, monkeypatch, enc, ext):
+    """A full batch that fails the in-place check goes down the packing path, which names the
+    event: the same messages with and without lending."""
+    ev = _records(_events(4000, t_max=1_000_000))
+    cases = [("x", 2500, 64, "event 2500 at (x=64"), ("y", 3999, 48, "outside the 64x48 sensor"),
+             ("t", 1200, 5, "not time-sorted" if enc == "dat" else "decrease at event 1200"),
+             ("x", 1999, -3, "event 1999 at")]       # (14 or 11 bits in the file: 16381 or 2045)
+    if enc == "dat":                                   # (EVT2 has no encoding for p = 2)
+        cases.append(("p", 3001, 2, "polarity must be 0/1 or -1/+1, found [0, 1, 2]"))
+    for field, i, value, needle in cases:
+        bad = ev.copy()
+        bad[field][i] = value
+        f = _native(tmp_path, enc, bad, f"bad_{field}_{i}{ext}")
+        got = _err(io.iter_chunks, f, 1000)
+        with monkeypatch.context() as m:
+            m.setattr(io, "check_in_place", lambda *a, **k: False)
+            assert _err(io.iter_chunks, f, 1000) == got
+        assert needle in got, (field, got)
+    good = _native(tmp_path, enc, ev, f"good{ext}")
+    chunks = list(io.iter_chunks(good, 1000, t0="first"))       # the shift is taken off in place
+    assert all(_lent(c) for c in chunks[:2])
+    np.testing.assert_array_equal(np.concatenate(chunks)["t"], ev["t"] - ev["t"][0])
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.data())
+def test_in_place_check_agrees_with_the_packing_kernel(data):
+    """The in-place check (`check_in_place`, max-reductions over two uint64 words an event) accepts a
+    batch exactly when the packing path would accept it unchanged: every p 0 or 1, every
+    timestamp within 2**40 us of the origin, the rest as `_pack_checked` checks it."""
+    from neuromap.events.io import MAX_SPAN_US, _pack_checked
+    from neuromap.events.io._lend import check_in_place
+
+    n = data.draw(st.integers(1, 40))
+    W = data.draw(st.integers(1, 70))
+    H = data.draw(st.integers(1, 70))
+    rows = np.zeros(n, np.dtype([("t", "<i8"), ("x", "<i2"), ("y", "<i2"), ("p", "u1")], align=True))
+    big = st.sampled_from([0, 1, 5, 2 ** 40 - 1, 2 ** 40, 2 ** 62, 2 ** 63 - 1, -1, -(2 ** 63)])
+    steps = data.draw(st.lists(st.one_of(st.integers(-3, 50), big), min_size=n, max_size=n))
+    t = []
+    acc = data.draw(st.one_of(st.integers(0, 100), big))
+    for s_ in steps:
+        acc = (acc + s_ + 2 ** 63) % 2 ** 64 - 2 ** 63     # int64 wrap-around, as a decoder may produce
+        t.append(acc)
+    rows["t"] = t
+    rows["x"] = data.draw(st.lists(st.integers(-40, 80), min_size=n, max_size=n))
+    rows["y"] = data.draw(st.lists(st.integers(-40, 80), min_size=n, max_size=n))
+    rows["p"] = data.draw(st.lists(st.sampled_from([0, 1, 1, 0, 2, 255]), min_size=n, max_size=n))
+    shift = data.draw(st.sampled_from([0, 0, 3, 2 ** 40]))
+    last_t = data.draw(st.sampled_from([None, None, 0, 7, 2 ** 39]))
+    max_gap = data.draw(st.sampled_from([None, 10, 2 ** 31]))
+    lent = check_in_place(rows, shift, last_t, W, H, max_gap, MAX_SPAN_US)
+    cols = tuple(rows[f] for f in "txyp")
+    try:
+        ev = _pack_checked(cols, 0, last_t, W, H, "f", max_gap, shift)
+        packed = (bool(np.isin(rows["p"], (0, 1)).all()) and int(ev["t"].max()) < MAX_SPAN_US
+                  and int(ev["t"].min()) >= 0)
+    except UserError:
+        packed = False
+    assert lent == packed, (lent, packed, rows, shift, last_t, max_gap, W, H)

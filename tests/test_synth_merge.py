@@ -34,7 +34,7 @@ def test_superimpose_is_the_stable_sort_of_the_shifted_pieces(seed, n_pieces, t_
     want = want[want["t"] >= 0]
     want = want[np.argsort(want["t"], kind="stable")]
     got = superimpose(placed, (40, 30))
-    assert got.events.tobytes() == want.tobytes()
+    assert got.events.dtype == want.dtype and np.array_equal(got.events, want)   # (padding bytes aside)
     for p, _ in placed:                                           # the pieces are left alone
         assert (np.diff(p.events["t"]) >= 0).all()
 
@@ -56,7 +56,7 @@ def test_merge_noise_is_the_stable_sort_of_signal_then_noise(seed, n_signal, hz,
     noise["t"], noise["x"], noise["y"], noise["p"] = np.minimum(np.floor(t), dur - 1), x, y, p
     want = np.concatenate([sig, noise])
     want = want[np.argsort(want["t"], kind="stable")]
-    assert got.tobytes() == want.tobytes()
+    assert got.dtype == want.dtype and np.array_equal(got, want)
     assert got.size == n_signal + t.size
 
 

@@ -7,6 +7,12 @@ An event stream is a numpy structured array of dtype :data:`EVENT_DTYPE`::
     y : uint16  row,    0 <= y < height
     p : int8    polarity, 1 (ON) or 0 (OFF)
 
+aligned as a C struct: t at byte 0, x at 8, y at 10, p at 12, 16 bytes an event (3 of them
+padding). That is the layout of expelliarmus' ``event_t``, the records its C decoder writes for
+Prophesee DAT and EVT 2.0, so a batch it decodes into shared memory is handed on as an
+EVENT_DTYPE chunk without a copy (:mod:`neuromap.events.io._sandbox`; measured in
+``benchmarks/README.md``), and writing an 8-byte timestamp never straddles a cache line.
+
 A :class:`Recording` pairs the array with its ``sensor_size = (width, height)``. Readers accept
 polarity as 0/1 or -1/+1 and normalise it to 0/1 with :func:`make_events`.
 """
@@ -18,7 +24,7 @@ import numpy as np
 
 from neuromap.errors import UserError
 
-EVENT_DTYPE = np.dtype([("t", np.int64), ("x", np.uint16), ("y", np.uint16), ("p", np.int8)])
+EVENT_DTYPE = np.dtype([("t", np.int64), ("x", np.uint16), ("y", np.uint16), ("p", np.int8)], align=True)
 
 #: CeleX-5 (the paper's sensor), width x height.
 CELEX5_SENSOR = (1280, 800)

@@ -70,6 +70,7 @@ import numpy as np
 from neuromap.errors import UserError
 from neuromap.events import CELEX5_SENSOR, EVENT_DTYPE, Recording, _check_sensor, make_events
 from neuromap.atomic import atomic_path
+from neuromap.events.io._lend import Batch, check_in_place
 
 #: First timestamps at or above this are taken as wall-clock time and shifted to start at 0.
 EPOCH_SHIFT_US = 2 ** 40
@@ -116,8 +117,11 @@ class Source:
 
     ``chunks(n)`` yields EVENT_DTYPE arrays in file order (any sizes), or tuples of four 1-D integer
     columns ``(t, x, y, p)`` (which may be views of a buffer the reader reuses once the next chunk
-    is asked for: the registry packs them into EVENT_DTYPE and validates them in one pass); the
-    registry validates, shifts and re-batches them. ``quick()`` may return a dict with ``n_events``, ``t_first`` and
+    is asked for: the registry packs them into EVENT_DTYPE and validates them in one pass), or
+    :class:`~neuromap.events.io._lend.Batch` objects (a decoder's records in EVENT_DTYPE's
+    layout in shared memory: a batch that fills one output chunk is checked in place and yielded
+    as it lies, no copy; any other is packed from its ``cols``); the registry validates, shifts
+    and re-batches them. ``quick()`` may return a dict with ``n_events``, ``t_first`` and
     ``t_last`` read cheaply (headers, dataset shapes, first/last element); None means "stream it".
     ``close()`` releases what ``open`` acquired (a decoder process, a file handle).
     """
@@ -308,6 +312,7 @@ def _scan_extent(src: Source, path) -> tuple[int, int, int]:
     with reworded(path, src.format):
         try:
             for raw in src.chunks(DEFAULT_CHUNK_EVENTS):
+                raw = raw.cols if isinstance(raw, Batch) else raw
                 x, y = (raw[1], raw[2]) if isinstance(raw, tuple) else (raw["x"], raw["y"])
                 if len(x):
                     mx = max(mx, int(x.max()))
@@ -405,7 +410,8 @@ class EventStream:
         try:
             with reworded(path, self.format):
                 for raw in src.chunks(n):
-                    cols = raw if isinstance(raw, tuple) else None
+                    batch = raw if isinstance(raw, Batch) else None
+                    cols = raw if isinstance(raw, tuple) else (batch.cols if batch is not None else None)
                     if cols is None and raw.dtype != EVENT_DTYPE:
                         raise UserError(f"{path}: internal: reader returned dtype {raw.dtype}")
                     size = len(cols[0]) if cols is not None else raw.size
@@ -418,6 +424,19 @@ class EventStream:
                             self.meta["t_origin_us"] = shift
                             if self.duration_us is not None:
                                 self.duration_us -= shift
+                    if (batch is not None and batch.can_lend and cur is None and not pending and size == n
+                            and check_in_place(batch.rows, shift, last_t, W, H, src.max_gap_us, MAX_SPAN_US)):
+                        # the decoder's records are EVENT_DTYPE's layout and fill one chunk: checked
+                        # in place and handed on as they lie in shared memory (no copy)
+                        out = batch.lend()
+                        batch = cols = raw = None
+                        if shift:
+                            out["t"] -= shift
+                        last_t = self._accept(out, last_t, shift)
+                        yield out
+                        del out
+                        continue
+                    batch = None
                     if cols is not None:
                         # columns (views the reader may reuse): packed and checked in one pass
                         # straight into the output chunk, which is yielded once full
@@ -498,7 +517,7 @@ class EventStream:
 class ChunkPool:
     """Output chunks of ``n`` EVENT_DTYPE events, reused once nobody else holds them.
 
-    A fresh 13 MB array costs its first touch of every page (the kernel zeroes it: measured 1.6-1.8
+    A fresh 16 MB array costs its first touch of every page (the kernel zeroes it: measured 1.6-1.8
     CPU-ms per million events in the parent reading DAT and EVT2, as much as packing and checking
     the events), unless
     the allocator happens to hand back freed memory. :meth:`take` returns one of the last
@@ -681,6 +700,8 @@ def read_recording(path: str | os.PathLike, *, allow_empty: bool = False, sensor
         n += part.size
         memory.check(2 * n * EVENT_DTYPE.itemsize, f"{path}: reading the whole recording ({n:,} events so far)")
         parts.append(part)
+    if len(parts) == 1 and parts[0].base is not None:
+        parts[0] = parts[0].copy()      # a view (of a decoder's shared memory, say): a recording owns its events
     events = np.concatenate(parts) if len(parts) > 1 else (parts[0] if parts else np.empty(0, EVENT_DTYPE))
     del parts
     meta = dict(stream.meta)

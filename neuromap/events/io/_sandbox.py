@@ -6,7 +6,7 @@ Why: on damaged files these libraries can abort the interpreter or loop forever 
 * a **zygote** (``python -c "...zygote_main(fd)"``, started once per neuromap process, on first
   use) imports numpy and the decoders and then only forks workers on request;
 * a **worker** serves any number of files over a socket, and hands the decoded events over in
-  a shared-memory file (three 16 MB slots, a memfd; the socket carries only their slot numbers);
+  a shared-memory file (four 16 MB slots, a memfd; the socket carries only their slot numbers);
   a worker that is not needed any more is
   kept for reuse (at most :data:`MAX_IDLE`), one that crashed, stalled or was abandoned mid-file is
   killed and replaced (one fork, tens of ms);
@@ -14,9 +14,10 @@ Why: on damaged files these libraries can abort the interpreter or loop forever 
   ``NEUROMAP_DECODER_TIMEOUT_S``); a decoder that makes no progress for that long is killed and the
   file reported as damaged.
 
-Use :func:`stream`: it yields header dicts, EVENT_DTYPE arrays and ``(t, x, y, p)`` column tuples
+Use :func:`stream`: it yields header dicts, EVENT_DTYPE arrays, ``(t, x, y, p)`` column tuples
 (views of a shared-memory slot, valid until the next item is asked for: the registry packs and
-validates them at once), and raises UserError.
+validates them at once) and :class:`Batch` objects (records laid out as EVENT_DTYPE in a slot,
+which the registry may hand on without a copy), and raises UserError.
 """
 from __future__ import annotations
 
@@ -38,16 +39,20 @@ import numpy as np
 
 from neuromap.errors import UserError
 from neuromap.events import EVENT_DTYPE
+from neuromap.events.io._lend import Batch, lendable
 
 TIMEOUT_S = float(os.environ.get("NEUROMAP_DECODER_TIMEOUT_S", "120"))
 #: How long the zygote may take to start (seconds).
 ZYGOTE_START_TIMEOUT_S = 120.0
 #: Idle workers kept for reuse.
 MAX_IDLE = 2
-#: Shared-memory transfer: three slots of this many bytes (1.29 M events each), so that the worker
-#: decodes into one while the parent packs another.
+#: Shared-memory transfer: four slots of this many bytes (1,048,576 EVENT_DTYPE events each), so
+#: that the worker decodes into one while the parent checks another, and the consumer may hold
+#: up to :data:`MAX_LENT` more (chunks handed on without a copy, :class:`Batch`).
 SLOT_BYTES = 16 << 20
-N_SLOTS = 3
+N_SLOTS = 4
+#: Slots a consumer may hold at once as its chunks; the other two keep the decoder going.
+MAX_LENT = N_SLOTS - 2
 #: The zygote's answer when its reader sources are not the ones this process imported.
 STALE = b"STALE!!!"
 
@@ -152,7 +157,17 @@ class _Worker:
                     raise UserError("cannot start a decoder process (the decoder zygote does not answer; "
                                     "are aedat and expelliarmus importable?)") from None
         self.owner = os.getpid()
+        #: slots handed on as chunks (:class:`Batch`): slot -> weak reference to the array every
+        #: view of it hangs from; acknowledged to the worker once that array is gone
+        self.lent: dict = {}
         started += 1
+
+    def reclaim(self) -> None:
+        """Give the worker back the lent slots whose chunks nobody holds any more."""
+        for slot, ref in list(self.lent.items()):
+            if ref() is None:
+                del self.lent[slot]
+                self.conn.send_bytes(b"A" + bytes([slot]))
 
     def alive(self) -> bool:
         if self.owner != os.getpid():
@@ -181,19 +196,38 @@ class _Worker:
 
 
 def _acquire() -> _Worker:
+    """An idle worker with no slot lent out, else a new one (a worker whose chunks a consumer
+    still holds could lend fewer: its slots come back as those chunks go)."""
     with _lock:
-        while _idle:
-            w = _idle.pop()
-            if w.alive():
+        for w in list(_idle):
+            try:
+                if not w.alive():
+                    raise OSError
+                w.reclaim()
+            except (OSError, EOFError):
+                _idle.remove(w)
+                w.kill()
+        for w in reversed(_idle):
+            if not w.lent:
+                _idle.remove(w)
                 return w
-            w.kill()
         return _Worker()
 
 
 def _release(w: _Worker) -> None:
+    """Keep ``w`` for reuse (at most :data:`MAX_IDLE` idle workers, those with no slot lent out
+    first), else stop it (chunks it lent stay valid: their memory lives as long as they do)."""
     with _lock:
-        if len(_idle) < MAX_IDLE and w.alive():
+        if w.alive():
             _idle.append(w)
+        while len(_idle) > MAX_IDLE:
+            lent = [x for x in _idle if x.lent]
+            old = lent[0] if lent else _idle[0]
+            _idle.remove(old)
+            old.kill()
+            if old is w:
+                return
+        if w in _idle:
             return
     w.kill()
 
@@ -226,12 +260,30 @@ def _records(buf: bytes):
         pos += size
 
 
-def stream(kind: str, path, chunk_events: int, *, source: str, label: str) -> Iterator[Union[dict, np.ndarray]]:
+def _ack(w: _Worker, slot: int, source, label: str) -> None:
+    try:
+        w.conn.send_bytes(b"A" + bytes([slot]))
+    except (OSError, EOFError):
+        raise UserError(f"{source}: the {label} decoder crashed on this file; the file is "
+                        f"damaged or not a valid {label} file") from None
+
+
+def _reclaim(w: _Worker, source, label: str) -> None:
+    try:
+        w.reclaim()
+    except (OSError, EOFError):
+        raise UserError(f"{source}: the {label} decoder crashed on this file; the file is "
+                        f"damaged or not a valid {label} file") from None
+
+
+def stream(kind: str, path, chunk_events: int, *, source: str,
+           label: str) -> Iterator[Union[dict, np.ndarray, tuple, Batch]]:
     """Decode ``path`` with decoder ``kind`` in a worker; yield header dicts and event arrays.
 
     Raises UserError naming ``source`` when the decoder reports an error, crashes or stalls.
     A worker whose reply was read to its end is reused; closing the generator before that kills it
-    (it may be blocked writing to the socket).
+    (it may be blocked writing to the socket, or wait for slots never acknowledged); chunks it
+    lent stay valid (their memory lives as long as they do).
     """
     w = _acquire()
     done = False
@@ -241,6 +293,7 @@ def stream(kind: str, path, chunk_events: int, *, source: str, label: str) -> It
         except (OSError, EOFError):
             raise UserError(f"{source}: the {label} decoder process could not be reached") from None
         while not done:
+            _reclaim(w, source, label)
             if not w.conn.poll(TIMEOUT_S):
                 raise UserError(f"{source}: the {label} decoder made no progress for {TIMEOUT_S:g} s "
                                 f"(the file is probably damaged)")
@@ -261,6 +314,11 @@ def stream(kind: str, path, chunk_events: int, *, source: str, label: str) -> It
                             st = np.dtype(msg["struct"])
                             if count * st.itemsize > SLOT_BYTES or len(msg["fields"]) != 4:
                                 raise ValueError("bad shared-memory struct record")
+                            if lendable(st, msg["fields"]):
+                                base = np.frombuffer(w.shm, dtype=np.uint8, count=count * st.itemsize,
+                                                     offset=slot * SLOT_BYTES)
+                                items.append((Batch(base, st, msg["fields"]), slot))
+                                continue
                             rows = np.frombuffer(w.shm, dtype=st, count=count, offset=slot * SLOT_BYTES)
                             cols = [rows[f] for f in msg["fields"]]
                             if any(c.dtype.kind not in "iub" for c in cols):
@@ -298,15 +356,24 @@ def stream(kind: str, path, chunk_events: int, *, source: str, label: str) -> It
             except ValueError as exc:
                 raise UserError(f"{source}: internal: unreadable message from the decoder ({exc})") from None
             for item in items:
+                if isinstance(item, tuple) and len(item) == 2 and isinstance(item[0], Batch):
+                    batch, slot = item
+                    del item
+                    _reclaim(w, source, label)
+                    batch.can_lend = len(w.lent) < MAX_LENT
+                    yield batch         # cols valid until the consumer asks for the next item
+                    ref = batch.drop()
+                    del batch
+                    if ref is not None:
+                        w.lent[slot] = ref
+                    else:
+                        _ack(w, slot, source, label)
+                    continue
                 if isinstance(item, tuple) and len(item) == 2 and isinstance(item[0], tuple):
                     cols, slot = item
                     yield cols          # valid until the consumer asks for the next item
                     del cols
-                    try:
-                        w.conn.send_bytes(b"A" + bytes([slot]))
-                    except (OSError, EOFError):
-                        raise UserError(f"{source}: the {label} decoder crashed on this file; the file is "
-                                        f"damaged or not a valid {label} file") from None
+                    _ack(w, slot, source, label)
                     continue
                 if isinstance(item, dict):
                     if "user_error" in item:
@@ -316,6 +383,9 @@ def stream(kind: str, path, chunk_events: int, *, source: str, label: str) -> It
                     if item.get("end"):
                         return
                 yield item
+    except GeneratorExit:   # closed at a yield: slots it had handed over may never be acknowledged
+        done = False
+        raise
     finally:
         if done:
             _release(w)

@@ -57,8 +57,13 @@ except Exception:  # pragma: no cover
 
 #: Address-space cap for the decoder process (bytes).
 ADDRESS_SPACE_LIMIT = 16 * 2 ** 30
-#: Read buffer handed to expelliarmus (bytes).
-EXPELLIARMUS_BUFFER = 1 << 20
+#: Read buffer handed to expelliarmus (its ``buff_size``, in words of the file: 512 kB for DAT's
+#: 8-byte words, 256 kB for EVT2's 4-byte ones, so that it stays in a core's 2 MB L2 cache beside
+#: the records being written). Measured, expelliarmus alone on 20 M-event files: 2.53-2.63 ms per
+#: million events with 1 << 16 words against 2.64-2.81 with 1 << 20 (DAT), 2.76-2.78 against
+#: 2.98-3.01 (EVT2); 4096, its default, 2.82-3.31. The reading benchmark gives the library alone
+#: the same setting.
+EXPELLIARMUS_BUFFER = 1 << 16
 #: How far ahead of expelliarmus' position the kernel is asked to read the file
 #: (``posix_fadvise(WILLNEED)``, page cache only), so that a file not in the cache is read from
 #: disk while the events before it are decoded instead of 1 MB at a time in between (measured on
@@ -67,13 +72,43 @@ EXPELLIARMUS_BUFFER = 1 << 20
 READ_AHEAD_BYTES = 32 << 20
 
 
-def _read_ahead(fd, offset: int) -> None:
-    if fd is None:
-        return
-    try:
-        os.posix_fadvise(fd, int(offset), READ_AHEAD_BYTES, os.POSIX_FADV_WILLNEED)
-    except (AttributeError, OSError):  # pragma: no cover - not on every platform
-        pass
+class _ReadAhead:
+    """Asks the kernel to read the file ``READ_AHEAD_BYTES`` past the decoder's position
+    (``posix_fadvise(WILLNEED)``), from a thread of its own, so that the call runs while
+    expelliarmus decodes (ctypes releases the GIL) instead of between its batches: on a file in
+    the page cache the call itself walks the 32 MB of cached pages, 0.24 ms a call measured, about
+    a tenth of decoding a batch of 1 M EVT2 events."""
+
+    def __init__(self, fd):
+        import threading
+
+        self.fd, self.offset, self.stop = fd, None, False
+        self.wake = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True) if fd is not None else None
+        if self.thread is not None:
+            self.thread.start()
+
+    def ask(self, offset: int) -> None:
+        self.offset = int(offset)
+        self.wake.set()
+
+    def _run(self) -> None:
+        while True:
+            self.wake.wait()
+            self.wake.clear()
+            if self.stop:
+                return
+            try:
+                os.posix_fadvise(self.fd, self.offset, READ_AHEAD_BYTES, os.POSIX_FADV_WILLNEED)
+            except (AttributeError, OSError):  # pragma: no cover - not on every platform
+                pass
+
+    def close(self) -> None:
+        """Stop the thread (before the file descriptor is closed)."""
+        if self.thread is not None:
+            self.stop = True
+            self.wake.set()
+            self.thread.join()
 
 
 def zygote_main(ctl_fd: int, expected: str = "") -> None:
@@ -597,9 +632,10 @@ def _decode_prophesee(encoding: str):
                 fd = os.open(path, os.O_RDONLY)
             except OSError:
                 fd = None
+            ahead = _ReadAhead(fd)
             try:
                 while info.finished == 0:
-                    _read_ahead(fd, info.start_byte)
+                    ahead.ask(info.start_byte)
                     slot = slots.take()
                     info.dim = cap
                     status = read(fpath, slots.view(slot, rec, cap), ctypes.byref(cargo),
@@ -609,6 +645,7 @@ def _decode_prophesee(encoding: str):
                         break
                     yield InSlot(slot, info.dim, rec, ("t", "x", "y", "p"))
             finally:
+                ahead.close()
                 if fd is not None:
                     os.close(fd)
         if not wizard.cargo.events_info.finished:
