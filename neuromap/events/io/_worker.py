@@ -72,43 +72,13 @@ EXPELLIARMUS_BUFFER = 1 << 16
 READ_AHEAD_BYTES = 32 << 20
 
 
-class _ReadAhead:
-    """Asks the kernel to read the file ``READ_AHEAD_BYTES`` past the decoder's position
-    (``posix_fadvise(WILLNEED)``), from a thread of its own, so that the call runs while
-    expelliarmus decodes (ctypes releases the GIL) instead of between its batches: on a file in
-    the page cache the call itself walks the 32 MB of cached pages, 0.24 ms a call measured, about
-    a tenth of decoding a batch of 1 M EVT2 events."""
-
-    def __init__(self, fd):
-        import threading
-
-        self.fd, self.offset, self.stop = fd, None, False
-        self.wake = threading.Event()
-        self.thread = threading.Thread(target=self._run, daemon=True) if fd is not None else None
-        if self.thread is not None:
-            self.thread.start()
-
-    def ask(self, offset: int) -> None:
-        self.offset = int(offset)
-        self.wake.set()
-
-    def _run(self) -> None:
-        while True:
-            self.wake.wait()
-            self.wake.clear()
-            if self.stop:
-                return
-            try:
-                os.posix_fadvise(self.fd, self.offset, READ_AHEAD_BYTES, os.POSIX_FADV_WILLNEED)
-            except (AttributeError, OSError):  # pragma: no cover - not on every platform
-                pass
-
-    def close(self) -> None:
-        """Stop the thread (before the file descriptor is closed)."""
-        if self.thread is not None:
-            self.stop = True
-            self.wake.set()
-            self.thread.join()
+def _read_ahead(fd, offset: int) -> None:
+    if fd is None:
+        return
+    try:
+        os.posix_fadvise(fd, int(offset), READ_AHEAD_BYTES, os.POSIX_FADV_WILLNEED)
+    except (AttributeError, OSError):  # pragma: no cover - not on every platform
+        pass
 
 
 def zygote_main(ctl_fd: int, expected: str = "") -> None:
@@ -632,10 +602,9 @@ def _decode_prophesee(encoding: str):
                 fd = os.open(path, os.O_RDONLY)
             except OSError:
                 fd = None
-            ahead = _ReadAhead(fd)
             try:
                 while info.finished == 0:
-                    ahead.ask(info.start_byte)
+                    _read_ahead(fd, info.start_byte)
                     slot = slots.take()
                     info.dim = cap
                     status = read(fpath, slots.view(slot, rec, cap), ctypes.byref(cargo),
@@ -645,7 +614,6 @@ def _decode_prophesee(encoding: str):
                         break
                     yield InSlot(slot, info.dim, rec, ("t", "x", "y", "p"))
             finally:
-                ahead.close()
                 if fd is not None:
                     os.close(fd)
         if not wizard.cargo.events_info.finished:
