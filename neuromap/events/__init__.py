@@ -10,8 +10,10 @@ An event stream is a numpy structured array of dtype :data:`EVENT_DTYPE`::
 aligned as a C struct: t at byte 0, x at 8, y at 10, p at 12, 16 bytes an event (3 of them
 padding). That is the layout of expelliarmus' ``event_t``, the records its C decoder writes for
 Prophesee DAT and EVT 2.0, so a batch it decodes into shared memory is handed on as an
-EVENT_DTYPE chunk without a copy (:mod:`neuromap.events.io._sandbox`; measured in
-``benchmarks/README.md``), and writing an 8-byte timestamp never straddles a cache line.
+EVENT_DTYPE chunk without a copy (:mod:`neuromap.events.io._lend`; measured in
+``benchmarks/README.md``), and writing an 8-byte timestamp never straddles a cache line. The
+padding bytes hold whatever the array's memory held: compare event arrays field by field
+(``np.array_equal``), not by their bytes.
 
 A :class:`Recording` pairs the array with its ``sensor_size = (width, height)``. Readers accept
 polarity as 0/1 or -1/+1 and normalise it to 0/1 with :func:`make_events`.

@@ -21,7 +21,9 @@ HDF5 layout); a file whose header says it is something else is refused with a me
 it looks like. The native decoders (``aedat``, ``expelliarmus``, ``evt3``, and HDF5 under h5py)
 abort the interpreter or loop forever on some damaged files, so they run in a disposable child
 process (:mod:`neuromap.events.io._sandbox`), which hands the events over in shared memory (HDF5
-and expelliarmus decode straight into it); numpy (npz) and the CSV readers run in process. neuromap's own writers store
+and expelliarmus decode straight into it, and a full chunk of expelliarmus' records, which have
+EVENT_DTYPE's layout, is checked in place and yielded as it lies: :mod:`neuromap.events.io._lend`);
+numpy (npz) and the CSV readers run in process. neuromap's own writers store
 the event count in the file (header line, stream attribute, CSV comment), so that a file cut at a
 record boundary is reported as truncated; for other files such a cut cannot be seen.
 
