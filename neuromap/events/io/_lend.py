@@ -7,7 +7,9 @@ output chunk needs no copy into it: the registry checks the records in place (:f
 and yields the slot itself as the chunk (:meth:`Batch.lend`). The slot goes back to the decoder
 only once nobody holds that chunk or any view of it (a weak reference to the one array they all
 hang from: numpy collapses every view's ``base`` to it), so a consumer may keep a chunk as long as
-it likes. Why: copying the records into EVENT_DTYPE (reading 16 bytes and writing 16 an event)
+it likes. (A process forked while it holds such a chunk shares that memory with its parent: what
+the child sees of it after the parent dropped it is undefined. neuromap's Lava runs fork with a
+Recording in memory, whose events are its own (``read_recording`` copies a lone lent chunk).) Why: copying the records into EVENT_DTYPE (reading 16 bytes and writing 16 an event)
 cost the parent about what expelliarmus' whole decoding costs, and the read kept within 1.25x of
 the library alone only while both processes had a core each (``benchmarks/README.md``).
 """

@@ -260,17 +260,13 @@ def _records(buf: bytes):
         pos += size
 
 
-def _ack(w: _Worker, slot: int, source, label: str) -> None:
+def _give_back(w: _Worker, slot: Optional[int], source, label: str) -> None:
+    """Acknowledge ``slot`` (None: the lent slots whose chunks are gone) to the worker."""
     try:
-        w.conn.send_bytes(b"A" + bytes([slot]))
-    except (OSError, EOFError):
-        raise UserError(f"{source}: the {label} decoder crashed on this file; the file is "
-                        f"damaged or not a valid {label} file") from None
-
-
-def _reclaim(w: _Worker, source, label: str) -> None:
-    try:
-        w.reclaim()
+        if slot is None:
+            w.reclaim()
+        else:
+            w.conn.send_bytes(b"A" + bytes([slot]))
     except (OSError, EOFError):
         raise UserError(f"{source}: the {label} decoder crashed on this file; the file is "
                         f"damaged or not a valid {label} file") from None
@@ -293,7 +289,7 @@ def stream(kind: str, path, chunk_events: int, *, source: str,
         except (OSError, EOFError):
             raise UserError(f"{source}: the {label} decoder process could not be reached") from None
         while not done:
-            _reclaim(w, source, label)
+            _give_back(w, None, source, label)
             if not w.conn.poll(TIMEOUT_S):
                 raise UserError(f"{source}: the {label} decoder made no progress for {TIMEOUT_S:g} s "
                                 f"(the file is probably damaged)")
@@ -359,7 +355,7 @@ def stream(kind: str, path, chunk_events: int, *, source: str,
                 if isinstance(item, tuple) and len(item) == 2 and isinstance(item[0], Batch):
                     batch, slot = item
                     del item
-                    _reclaim(w, source, label)
+                    _give_back(w, None, source, label)
                     batch.can_lend = len(w.lent) < MAX_LENT
                     yield batch         # cols valid until the consumer asks for the next item
                     ref = batch.drop()
@@ -367,13 +363,13 @@ def stream(kind: str, path, chunk_events: int, *, source: str,
                     if ref is not None:
                         w.lent[slot] = ref
                     else:
-                        _ack(w, slot, source, label)
+                        _give_back(w, slot, source, label)
                     continue
                 if isinstance(item, tuple) and len(item) == 2 and isinstance(item[0], tuple):
                     cols, slot = item
                     yield cols          # valid until the consumer asks for the next item
                     del cols
-                    _ack(w, slot, source, label)
+                    _give_back(w, slot, source, label)
                     continue
                 if isinstance(item, dict):
                     if "user_error" in item:
