@@ -1092,3 +1092,40 @@ def test_in_place_check_agrees_with_the_packing_kernel(data):
     except UserError:
         packed = False
     assert lent == packed, (lent, packed, rows, shift, last_t, max_gap, W, H)
+
+
+@pytest.mark.parametrize("ext", (".dat", ".raw"))
+def test_damaged_files_read_the_same_with_and_without_lending(tmp_path, monkeypatch, ext):
+    """Random byte mutations of a DAT / EVT2 file read at 500-event chunks (every full batch a
+    lending candidate): the same events, or the same error, as with lending turned off."""
+    ev = _events(5000, t_max=1_000_000)
+    good = _write(tmp_path, Recording(ev, SENSOR, None), ext).read_bytes()
+    _, body, _ = prophesee._header_lines(good, stop_at_end=False)
+    rng = np.random.default_rng(11)
+
+    lent = []
+
+    def outcome(f):
+        try:
+            chunks = list(io.iter_chunks(f, 500))
+            lent.append(sum(_lent(c) for c in chunks))
+            return np.concatenate(chunks).copy()
+        except UserError as exc:
+            return str(exc)
+
+    for k in range(30):
+        data = bytearray(good)
+        for i in rng.integers(body, len(data), int(rng.integers(1, 4))):
+            data[int(i)] = int(rng.integers(0, 256))
+        f = tmp_path / f"m{k}{ext}"
+        f.write_bytes(bytes(data))
+        got = outcome(f)
+        with monkeypatch.context() as m:
+            m.setattr(io, "check_in_place", lambda *a, **kw: False)
+            want = outcome(f)
+        if isinstance(want, str):
+            assert got == want
+        else:
+            assert not isinstance(got, str), got
+            np.testing.assert_array_equal(got, want)
+    assert sum(lent) > 0     # the mutated files that read went through lending too
