@@ -438,7 +438,6 @@ class EventStream:
                         yield out
                         del out
                         continue
-                    batch = None
                     if cols is not None:
                         # columns (views the reader may reuse): packed and checked in one pass
                         # straight into the output chunk, which is yielded once full

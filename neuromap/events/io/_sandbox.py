@@ -218,18 +218,14 @@ def _release(w: _Worker) -> None:
     """Keep ``w`` for reuse (at most :data:`MAX_IDLE` idle workers, those with no slot lent out
     first), else stop it (chunks it lent stay valid: their memory lives as long as they do)."""
     with _lock:
-        if w.alive():
-            _idle.append(w)
+        if not w.alive():
+            w.kill()
+            return
+        _idle.append(w)
         while len(_idle) > MAX_IDLE:
-            lent = [x for x in _idle if x.lent]
-            old = lent[0] if lent else _idle[0]
+            old = ([x for x in _idle if x.lent] or _idle)[0]
             _idle.remove(old)
             old.kill()
-            if old is w:
-                return
-        if w in _idle:
-            return
-    w.kill()
 
 
 @atexit.register

@@ -59,12 +59,10 @@ except Exception:  # pragma: no cover
 
 #: Address-space cap for the decoder process (bytes).
 ADDRESS_SPACE_LIMIT = 16 * 2 ** 30
-#: Read buffer handed to expelliarmus (its ``buff_size``, in words of the file: 512 kB for DAT's
-#: 8-byte words, 256 kB for EVT2's 4-byte ones, so that it stays in a core's 2 MB L2 cache beside
-#: the records being written). Measured, expelliarmus alone on 20 M-event files: 2.53-2.63 ms per
-#: million events with 1 << 16 words against 2.64-2.81 with 1 << 20 (DAT), 2.76-2.78 against
-#: 2.98-3.01 (EVT2); 4096, its default, 2.82-3.31. The reading benchmark gives the library alone
-#: the same setting.
+#: Read buffer size handed to expelliarmus (its ``buff_size``). Measured, expelliarmus alone on
+#: 20 M-event files: 2.53-2.63 ms per million events with 1 << 16 against 2.64-2.81 with 1 << 20
+#: (DAT), 2.76-2.78 against 2.98-3.01 (EVT2); 4096, its default, 2.82-3.31. The reading benchmark
+#: gives the library alone the same setting.
 EXPELLIARMUS_BUFFER = 1 << 16
 #: How far ahead of expelliarmus' position the kernel is asked to read the file
 #: (``posix_fadvise(WILLNEED)``, page cache only), so that a file not in the cache is read from
