@@ -1061,9 +1061,10 @@ def test_lent_chunks_are_refused_as_the_packed_ones_are(tmp_path, monkeypatch, e
 def test_in_place_check_agrees_with_the_packing_kernel(data):
     """The in-place check (`check_in_place`, max-reductions over two uint64 words an event) accepts a
     batch exactly when the packing path would accept it unchanged: every p 0 or 1, every
-    timestamp within 2**40 us of the origin, the rest as `_pack_checked` checks it."""
+    timestamp within 2**40 us of the origin, the rest as `_pack_checked` checks it. So does the
+    check in two steps (`check_batch` in the decoder, then `check_in_place` with `checked`)."""
     from neuromap.events.io import MAX_SPAN_US, _pack_checked
-    from neuromap.events.io._lend import check_in_place
+    from neuromap.events.io._lend import check_batch, check_in_place
 
     n = data.draw(st.integers(1, 40))
     W = data.draw(st.integers(1, 70))
@@ -1092,6 +1093,10 @@ def test_in_place_check_agrees_with_the_packing_kernel(data):
     except UserError:
         packed = False
     assert lent == packed, (lent, packed, rows, shift, last_t, max_gap, W, H)
+    # checked in two steps (a striped read): the batch alone in the decoder, then its ends here
+    alone = check_batch(rows, W, H, max_gap)
+    assert check_in_place(rows, shift, last_t, W, H, max_gap, MAX_SPAN_US,
+                          checked=(W, H, int(max_gap or 0)) if alone else None) == lent
 
 
 @pytest.mark.parametrize("ext", (".dat", ".raw"))
@@ -1129,3 +1134,167 @@ def test_damaged_files_read_the_same_with_and_without_lending(tmp_path, monkeypa
             assert not isinstance(got, str), got
             np.testing.assert_array_equal(got, want)
     assert sum(lent) > 0     # the mutated files that read went through lending too
+
+
+# ------------------------------------------------------------- striped decoding (two decoders)
+@pytest.fixture
+def small_stripes(monkeypatch):
+    """Stripes of two chunks (the smallest), and a count of the reads that were striped."""
+    monkeypatch.setattr(_sandbox, "STRIPE_MIN_EVENTS", 0)
+    calls = []
+    real = _sandbox.striped
+
+    def counted(*a, **kw):
+        calls.append(a[3])
+        return real(*a, **kw)
+
+    monkeypatch.setattr(_sandbox, "striped", counted)
+    return calls
+
+
+def _outcome(f, n=500):
+    """The events of ``f`` read in ``n``-event chunks (copied out), or the error it gives."""
+    try:
+        return np.concatenate([c.copy() for c in io.iter_chunks(f, n)])
+    except UserError as exc:
+        return str(exc)
+
+
+def _one_decoder(f, n=500):
+    with pytest.MonkeyPatch.context() as m:
+        m.setattr(_sandbox, "stripe_events", lambda *a, **kw: None)
+        return _outcome(f, n)
+
+
+def _same(got, want) -> None:
+    if isinstance(want, str) or isinstance(got, str):
+        assert got == want
+    else:
+        np.testing.assert_array_equal(got, want)
+
+
+def _evt2_file(path, t, x, y, p, extra=(), sensor=SENSOR):
+    """An EVT 2.0 file written word by word: a TIME_HIGH word whenever t >> 6 changes, then the CD
+    word; ``extra`` (index, word) pairs are put in before the index-th word."""
+    words, th = [], None
+    for ti, xi, yi, pi in zip(t.tolist(), x.tolist(), y.tolist(), p.tolist()):
+        if ti >> 6 != th:
+            th = ti >> 6
+            words.append(0x80000000 | (th & 0xFFFFFFF))
+        words.append((pi << 28) | ((ti & 63) << 22) | (xi << 11) | yi)
+    for i, w in sorted(extra, reverse=True):
+        words.insert(min(i, len(words)), w)
+    W, H = sensor
+    path.write_bytes(f"% evt 2.0\n% geometry {W}x{H}\n% end\n".encode() + np.asarray(words, "<u4").tobytes())
+    return path
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.data())
+def test_striped_evt2_reads_what_one_decoder_reads(tmp_path_factory, data):
+    """Two decoders each stepping over the other's stripes (counting its event words, keeping its
+    last TIME_HIGH) read the same events, or fail with the same error, as one decoder: dense bursts
+    that leave stripes without a TIME_HIGH word, trigger/other/continued words anywhere (at stripe
+    ends too), files that end at a stripe's end, and words expelliarmus refuses."""
+    tmp = tmp_path_factory.mktemp("striped")
+    n = data.draw(st.sampled_from([2000, 3000, 4000, 2001, 3999, 6000]) | st.integers(2000, 6000))
+    rng = np.random.default_rng(data.draw(st.integers(0, 2 ** 32 - 1)))
+    steps = rng.choice(np.array([0, 1, 7, 64, 300, 5000]), n, p=data.draw(st.sampled_from([
+        [0.9, 0.1, 0, 0, 0, 0], [0.3, 0.3, 0.2, 0.1, 0.05, 0.05], [0, 0, 0, 0.5, 0.5, 0]])))
+    t = np.cumsum(steps) + int(data.draw(st.integers(0, 1000)))
+    x, y, p = rng.integers(0, SENSOR[0], n), rng.integers(0, SENSOR[1], n), rng.integers(0, 2, n)
+    k = data.draw(st.integers(0, 20))
+    kinds = [0xA, 0xE, 0xF] + ([0x2, 0x5, 0x9, 0xC] if data.draw(st.booleans()) else [])
+    extra = [(int(i), (int(rng.choice(kinds)) << 28) | int(rng.integers(0, 1 << 28)))
+             for i in rng.integers(1, n + n // 60 + 2, k)]
+    f = _evt2_file(tmp / "f.raw", t, x, y, p, extra)
+    with pytest.MonkeyPatch.context() as m:
+        m.setattr(_sandbox, "STRIPE_MIN_EVENTS", 0)
+        striped = []
+        real = _sandbox.striped
+        m.setattr(_sandbox, "striped", lambda *a, **kw: striped.append(1) or real(*a, **kw))
+        got = _outcome(f)
+    assert striped                       # (more than two stripes' worth of words: striped)
+    want = _one_decoder(f)
+    _same(got, want)
+    if not any(w >> 28 in (0x2, 0x5, 0x9, 0xC) for _, w in extra):
+        assert not isinstance(want, str), want
+        np.testing.assert_array_equal(want["t"], t)
+
+
+def test_striped_dat_carries_the_32_bit_wraps(tmp_path, small_stripes):
+    """DAT stores 32-bit timestamps; a decoder starting a stripe does not know how many wraps came
+    before it, and the parent adds them: timestamps right across 2**32 k at a stripe boundary
+    (events 1999 and 2000) and 186 wraps in all come out as written."""
+    n = 8000
+    t = (50 * 2 ** 32 - 1999 * 10 ** 8 - 5 * 10 ** 7) + np.arange(n, dtype=np.int64) * 10 ** 8
+    assert t[1999] // 2 ** 32 < t[2000] // 2 ** 32
+    rec = _records(_events(n))
+    rec["t"] = t
+    f = _native(tmp_path, "dat", rec, "wraps.dat")
+    got = _outcome(f, 500)
+    assert small_stripes == [1000]
+    np.testing.assert_array_equal(got["t"], t - (int(t[0]) >> 32 << 32))   # (the wraps before event 0 are lost)
+    _same(got, _one_decoder(f, 500))
+
+
+@pytest.mark.parametrize("ext", (".dat", ".raw"))
+def test_damaged_files_read_the_same_striped(tmp_path, small_stripes, ext):
+    """Random byte mutations of a DAT / EVT2 file decoded in 1000-event stripes by two decoders:
+    the same events, or the same error, as one decoder gives."""
+    ev = _events(6500, t_max=2_000_000)
+    good = _write(tmp_path, Recording(ev, SENSOR, None), ext).read_bytes()
+    _, body, _ = prophesee._header_lines(good, stop_at_end=False)
+    rng = np.random.default_rng(5)
+    failed = 0
+    for k in range(30):
+        data = bytearray(good)
+        for i in rng.integers(body, len(data), int(rng.integers(1, 4))):
+            data[int(i)] = int(rng.integers(0, 256))
+        f = tmp_path / f"m{k}{ext}"
+        f.write_bytes(bytes(data))
+        want = _one_decoder(f)
+        _same(_outcome(f), want)
+        failed += isinstance(want, str)
+    assert len(small_stripes) == 30 and 0 < failed < 30
+
+
+@pytest.mark.parametrize("ext", (".dat", ".raw"))
+def test_striped_chunks_kept_abandoned_and_refused(tmp_path, small_stripes, ext):
+    """A striped read lends chunks from both decoders' memory: chunks kept by the consumer keep
+    their events while the same decoders read other files; a striped stream abandoned half-way
+    leaves no stuck decoder; an event refused in the fourth stripe gives one decoder's message."""
+    ev = _events(9000, t_max=10_000_000)
+    p = _write(tmp_path, Recording(ev, SENSOR, None), ext)
+    kept = list(io.iter_chunks(p, 500))
+    assert sum(_lent(c) for c in kept) >= 2
+    for _ in range(3):
+        _same(_outcome(p, 500), ev)
+    np.testing.assert_array_equal(np.concatenate(kept), ev)
+    it = io.iter_chunks(p, 500)
+    head = [next(it).copy() for _ in range(5)]
+    it.close()
+    np.testing.assert_array_equal(np.concatenate(head), ev[:2500])
+    _same(_outcome(p, 500), ev)
+    assert all(w.alive() for w in _sandbox._idle)
+    bad = _records(ev)
+    bad["x"][3500] = 64
+    f = _native(tmp_path, "dat" if ext == ".dat" else "evt2", bad, f"bad{ext}")
+    msg = _outcome(f, 500)
+    assert "event 3500 at (x=64" in msg
+    assert msg == _one_decoder(f, 500)
+
+
+def test_stripe_policy(tmp_path):
+    """Striped only for files of two stripes or more (stripes of at least STRIPE_MIN_EVENTS and two
+    chunks), chunks no larger than a slot, and files in the page cache."""
+    n = 1_000_000
+    assert _sandbox.stripe_events(n, 2 * _sandbox.STRIPE_MIN_EVENTS - 1) is None
+    assert _sandbox.stripe_events(n, 2 * _sandbox.STRIPE_MIN_EVENTS) == _sandbox.STRIPE_MIN_EVENTS
+    assert _sandbox.stripe_events(300_000, 10 ** 8) == 2_100_000      # a multiple of the chunk
+    assert _sandbox.stripe_events(2_000_000, 10 ** 9) is None        # larger than a slot
+    f = tmp_path / "f.bin"
+    f.write_bytes(b"\0" * 100_000)
+    assert _sandbox.in_page_cache(f)                                  # just written
+    assert _sandbox.stripe_events(n, 10 ** 8, f) == _sandbox.STRIPE_MIN_EVENTS
+    assert not _sandbox.in_page_cache(tmp_path / "missing")

@@ -427,7 +427,8 @@ class EventStream:
                             if self.duration_us is not None:
                                 self.duration_us -= shift
                     if (batch is not None and batch.can_lend and cur is None and not pending and size == n
-                            and check_in_place(batch.rows, shift, last_t, W, H, src.max_gap_us, MAX_SPAN_US)):
+                            and check_in_place(batch.rows, shift, last_t, W, H, src.max_gap_us, MAX_SPAN_US,
+                                               checked=batch.checked)):
                         # the decoder's records are EVENT_DTYPE's layout and fill one chunk: checked
                         # in place and handed on as they lie in shared memory (no copy)
                         out = batch.lend()

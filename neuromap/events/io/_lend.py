@@ -48,7 +48,7 @@ class Batch:
     EVENT_DTYPE array over the slot itself; the caller must have checked them
     (:func:`check_in_place`)."""
 
-    __slots__ = ("cols", "rows", "can_lend", "_base", "lent")
+    __slots__ = ("cols", "rows", "can_lend", "_base", "lent", "checked")
 
     def __init__(self, base: np.ndarray, st: np.dtype, fields):
         self._base = base
@@ -56,6 +56,8 @@ class Batch:
         self.cols = tuple(self.rows[f] for f in fields)
         self.can_lend = False
         self.lent = False
+        #: (W, H, max_gap or 0) the decoder process checked the records against (:func:`check_batch`)
+        self.checked: Optional[tuple] = None
 
     def lend(self) -> np.ndarray:
         if not self.can_lend:
@@ -71,6 +73,20 @@ class Batch:
 
 
 _KERNEL = []   # [kernel or None], compiled on first use
+
+
+_WARM = []     # [True] once the kernel has run in this process
+
+
+def warm() -> None:
+    """Load the kernel for the types it is called with (numba's import and its cache: 0.3-0.5 s)."""
+    if not _WARM and check_batch(np.zeros(2, EVENT_DTYPE), 1, 1, None):
+        _WARM.append(True)
+
+
+def kernel_ready() -> bool:
+    """Whether :func:`warm` has loaded the kernel in this process (or in the one it was forked from)."""
+    return bool(_WARM)
 
 
 def _kernel():
@@ -109,7 +125,23 @@ def _kernel():
     return _KERNEL[0]
 
 
-def check_in_place(rows: np.ndarray, shift: int, last_t, W: int, H: int, max_gap, span: int) -> bool:
+def check_batch(rows: np.ndarray, W: int, H: int, max_gap) -> bool:
+    """The part of :func:`check_in_place` that needs nothing from outside the batch (shift 0, no
+    previous timestamp, no span): what a decoder process runs on a batch it has just written, while
+    the records are in its cache. The registry then looks only at the first and last timestamps
+    (``checked``)."""
+    k = _kernel()
+    if k is None or W > 32768 or H > 32768 or not rows.flags.c_contiguous or rows.dtype.itemsize != 16:
+        return False
+    if not rows.size:
+        return True
+    lim = int(max_gap) if max_gap else 2 ** 63
+    return bool(k(rows.view(np.uint64), np.uint64(0), np.uint64(2 ** 63), np.uint64(lim),
+                  np.uint64(W), np.uint64(H)))
+
+
+def check_in_place(rows: np.ndarray, shift: int, last_t, W: int, H: int, max_gap, span: int,
+                   checked: Optional[tuple] = None) -> bool:
     r"""Whether records ``rows`` (:func:`lendable`) are valid events as they lie, once ``shift`` is
     taken off t, in one pass (:func:`_kernel`):
 
@@ -120,14 +152,21 @@ def check_in_place(rows: np.ndarray, shift: int, last_t, W: int, H: int, max_gap
 
     with :math:`g` = ``max_gap`` (no limit when None). That is what the registry's packing path
     accepts, minus p = -1 (which it rewrites to 0) and timestamps past ``span`` (which it refuses
-    later, naming the event): False sends the batch down that path, which says what is wrong."""
-    k = _kernel()
-    if k is None or W > 32768 or H > 32768 or not rows.flags.c_contiguous or rows.dtype.itemsize != 16:
+    later, naming the event): False sends the batch down that path, which says what is wrong.
+    ``checked`` = (W, H, max_gap or 0) when :func:`check_batch` passed on these records with those
+    values: then t is sorted with steps below :math:`g` (and :math:`0 \le t_i < 2^{63}`), x, y
+    and p are in range, and only the first and last timestamps are left to look at."""
+    if W > 32768 or H > 32768 or not rows.flags.c_contiguous or rows.dtype.itemsize != 16:
         return False     # (W, H <= 32768: a negative int16 x or y reads as 32768 or more, and fails)
     if not rows.size:
         return True
     t0 = int(rows["t"][0]) - shift
     if t0 < 0 or (last_t is not None and (t0 < last_t or (max_gap and t0 - last_t >= max_gap))):
+        return False
+    if checked is not None and checked == (W, H, int(max_gap or 0)):
+        return int(rows["t"][-1]) - shift < span
+    k = _kernel()
+    if k is None:
         return False
     lim = int(max_gap) if max_gap else 2 ** 63
     return bool(k(rows.view(np.uint64), np.uint64(shift), np.uint64(span), np.uint64(lim),

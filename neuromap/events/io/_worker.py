@@ -88,6 +88,7 @@ def zygote_main(ctl_fd: int, expected: str = "") -> None:
     pid (8 bytes), or :data:`~neuromap.events.io._sandbox.STALE` when the reader sources on disk are
     not the ones the parent imported (``expected``, :data:`neuromap.events.io.CODE_FINGERPRINT`).
     Exits when the control socket closes (its parent is gone)."""
+    import select
     import signal
     import socket
     import struct
@@ -100,7 +101,15 @@ def zygote_main(ctl_fd: int, expected: str = "") -> None:
     _quiet()
     signal.signal(signal.SIGCHLD, signal.SIG_IGN)  # workers are reaped automatically
     ctl = socket.socket(fileno=ctl_fd)
+    forked = warm = False
     while True:
+        if forked and not warm and not select.select([ctl], [], [], 0.05)[0]:
+            # idle after the first fork: load the batch check's numba kernel, so that the workers
+            # forked from now on check their batches themselves (_batch_check) without the import
+            from neuromap.events.io import _lend
+
+            _lend.warm()
+            warm = True
         try:
             msg, fds, _, _ = socket.recv_fds(ctl, 16, 4)
         except (OSError, InterruptedError):
@@ -127,6 +136,7 @@ def zygote_main(ctl_fd: int, expected: str = "") -> None:
                 serve(Connection(fds[0]), fds[1] if len(fds) > 1 else None)
             finally:
                 os._exit(0)
+        forked = True
         for fd in fds:
             os.close(fd)
         try:
@@ -184,7 +194,11 @@ def serve(conn, shm_fd=None) -> None:
         filler = _Filler(slots, chunk) if slots is not None else None
         try:
             decoder = _DECODERS[kind]
-            items = decoder(path, chunk, slots=slots) if getattr(decoder, "direct", False) else decoder(path, chunk)
+            extra = ({"stripes": tuple(int(v) for v in req["stripes"]),
+                      "check": tuple(int(v) for v in req["check"]) if req.get("check") else None}
+                     if req.get("stripes") else {})
+            items = (decoder(path, chunk, slots=slots, **extra) if getattr(decoder, "direct", False)
+                     else decoder(path, chunk))
             for item in _batched(items, chunk, keep_columns=slots is not None):
                 if isinstance(item, InSlot):
                     if filler is not None:
@@ -206,6 +220,8 @@ def serve(conn, shm_fd=None) -> None:
                     item = _to_events(*item)
                 if not isinstance(item, np.ndarray):
                     out.add(b"J", json.dumps(item).encode())
+                    if "stripe" in item:     # the parent waits for it before it turns to the next stripe
+                        out.flush()
                     continue
                 item = np.ascontiguousarray(item)
                 if slots is not None and SHM_MIN_BYTES <= item.nbytes <= SLOT_BYTES:
@@ -324,6 +340,8 @@ class Slots:
             descr = {"names": list(dt.names), "formats": [dt[f].str for f in dt.names],
                      "offsets": [dt.fields[f][1] for f in dt.names], "itemsize": dt.itemsize}
             msg = {"slot": item.slot, "n": item.n, "struct": descr, "fields": list(item.names)}
+            if item.checked is not None:
+                msg["checked"] = list(item.checked)
         self.out.add(b"K", json.dumps(msg).encode())
         self.out.flush()
         self.sent(item.slot)
@@ -334,10 +352,12 @@ class InSlot:
     fields are ``names``, or ``columns`` (dtypes of t, x, y, p, one after the other, each ``cap``
     rows long: ``n`` when not given)."""
 
-    __slots__ = ("slot", "n", "dtype", "names", "columns", "cap")
+    __slots__ = ("slot", "n", "dtype", "names", "columns", "cap", "checked")
 
     def __init__(self, slot: int, n: int, dtype=None, names=None, columns=None, cap=None):
         self.slot, self.n, self.columns = int(slot), int(n), columns
+        #: (W, H, max_gap or 0) when the records passed :func:`~neuromap.events.io._lend.check_batch`
+        self.checked = None
         self.cap = None if cap is None else int(cap)
         self.dtype = None if dtype is None else np.dtype(dtype)
         self.names = None if names is None else tuple(names)
@@ -579,12 +599,14 @@ def _expelliarmus_reader(encoding: str):
 
 
 def _decode_prophesee(encoding: str):
-    def decode(path: str, chunk: int, slots=None):
+    def decode(path: str, chunk: int, slots=None, stripes=None, check=None):
         if _Wizard is None:
             raise RuntimeError("the 'expelliarmus' package is not installed (pip install expelliarmus)")
         wizard = _Wizard(encoding=encoding, fpath=path, chunk_size=int(chunk), buff_size=EXPELLIARMUS_BUFFER)
         reader = _expelliarmus_reader(encoding) if slots is not None else None
         if reader is None:
+            if stripes is not None:
+                raise RuntimeError("internal: striped decoding needs the shared-memory slots")
             for arr in wizard.read_chunk():
                 yield Struct(arr, ("t", "x", "y", "p"))
         else:   # Wizard.read_chunk's loop, decoding into the slots
@@ -602,20 +624,36 @@ def _decode_prophesee(encoding: str):
                 fd = os.open(path, os.O_RDONLY)
             except OSError:
                 fd = None
-            try:
-                while info.finished == 0:
+
+            def batches(limit=None):
+                """Decode from ``info.start_byte`` into the slots: ``limit`` events (None: to the end)."""
+                done = 0
+                while info.finished == 0 and (limit is None or done < limit):
                     _read_ahead(fd, info.start_byte)
                     slot = slots.take()
-                    info.dim = cap
-                    status = read(fpath, slots.view(slot, rec, cap), ctypes.byref(cargo),
+                    info.dim = want = cap if limit is None else min(cap, limit - done)
+                    status = read(fpath, slots.view(slot, rec, want), ctypes.byref(cargo),
                                   ctypes.c_size_t(wizard.buff_size))
-                    if info.dim <= 0 or status != 0 or info.dim > cap:
+                    if info.dim <= 0 or status != 0 or info.dim > want:
                         slots.give_back(slot)
-                        break
+                        if status != 0 or not info.finished:
+                            # read_chunk() stops without a word when the C decoder reports an error
+                            raise ValueError(f"the {encoding.upper()} decoder stopped before the end of the "
+                                             f"file (unknown event type or damaged data)")
+                        return
+                    done += info.dim
                     yield InSlot(slot, info.dim, rec, ("t", "x", "y", "p"))
+
+            try:
+                if stripes is None:
+                    yield from batches()
+                else:
+                    yield from _stripes(encoding, read, rec, cargo, fpath, fd, batches, *stripes,
+                                        check=_batch_check(slots, rec, check))
             finally:
                 if fd is not None:
                     os.close(fd)
+            return
         if not wizard.cargo.events_info.finished:
             # read_chunk() stops without a word when the C decoder reports an error
             raise ValueError(f"the {encoding.upper()} decoder stopped before the end of the file "
@@ -623,6 +661,142 @@ def _decode_prophesee(encoding: str):
 
     decode.direct = True
     return decode
+
+
+#: Words scanned at a time when a decoder steps over another decoder's stripe (EVT 2.0).
+SCAN_WORDS = 1 << 18
+
+
+def _batch_check(slots, rec, check):
+    """A function that runs :func:`~neuromap.events.io._lend.check_batch` (W, H, max_gap =
+    ``check``) on an :class:`InSlot` of records laid out as EVENT_DTYPE, and notes that it passed;
+    None without ``check``, for another layout, or while this process has not loaded the check's
+    numba kernel (the zygote loads it once it is idle, :func:`zygote_main`, so later workers have
+    it from the fork)."""
+    from neuromap.events.io._lend import check_batch, kernel_ready, lendable
+
+    if not check or not lendable(rec, ("t", "x", "y", "p")) or not kernel_ready():
+        return None      # (the parent checks the batches; a worker does not import numba mid-read)
+    W, H, gap = check
+
+    def run(item: "InSlot") -> None:
+        if check_batch(slots.view(item.slot, rec, item.n), W, H, gap):
+            item.checked = (W, H, gap)
+
+    return run
+
+
+def _stripes(encoding: str, read, rec, cargo, fpath, fd, batches, first: int, step: int, size: int,
+             check=None):
+    r"""Decode stripes ``first``, ``first + step``, ... of the file, each ``size`` events (the last
+    one shorter), and step over the others' stripes: ``step`` decoder processes, each given another
+    ``first``, decode one file side by side (the parent takes their stripes in turn, see
+    :func:`neuromap.events.io._sandbox.striped`). Yields each stripe's batches, then
+    ``{"stripe": j}``; returns at the end of the file.
+
+    A stripe starts where expelliarmus' sequential decoding would have its ``(j * size)``-th event
+    and with its state there, so the batches are the ones it decodes (``size`` is a multiple of
+    the batch size), errors included:
+
+    * DAT: events are 8-byte words, so stripe :math:`j` starts at byte
+      :math:`b_0 + 8 j \cdot \mathrm{size}`, with ``last_t`` = the low 32 bits of the word before;
+      the count of 32-bit wraps of t before it is not known here, so t is decoded from zero wraps
+      and the parent adds :math:`2^{32} \lfloor t_{\mathrm{prev}} / 2^{32} \rfloor`, with
+      :math:`t_{\mathrm{prev}}` the previous stripe's last timestamp (what expelliarmus' wrap
+      count is at that event).
+    * EVT 2.0: words are events (types 0, 1), TIME_HIGH (8) or other words (no event), so the
+      start of stripe :math:`j + 1` is the word after the ``size``-th event word of stripe
+      :math:`j`, found by counting event words (``w < 2**28 * 2``) in the stripe stepped over; its
+      ``time_high`` is the last TIME_HIGH word before that point (or the one in force at the
+      stripe's start). A stepped-over stripe with a word expelliarmus refuses is not looked at
+      more closely: its own decoder stops there with the error, and the parent never takes the
+      stripes after it.
+
+    ``check``: run on each batch before it is handed over (:func:`_batch_check`).
+    """
+    import ctypes
+
+    info = cargo.events_info
+    info.start_byte, info.dim = 0, 0      # a call for 0 events: skips the header, as expelliarmus does
+    status = read(fpath, np.empty(1, rec), ctypes.byref(cargo), ctypes.c_size_t(1))
+    if status != 0:
+        raise ValueError(f"the {encoding.upper()} decoder cannot read the file's header")
+    if fd is None:
+        raise ValueError("cannot open the file to decode it in stripes")
+    pos = int(info.start_byte)
+    end = os.fstat(fd).st_size
+    dat = encoding == "dat"
+    word = 8 if dat else 4
+    end = pos + (end - pos) // word * word
+    time_high = 0
+    buf = np.empty(SCAN_WORDS, dtype="<u4")
+    j = 0
+    while pos < end:
+        if j % step == first:
+            info.start_byte, info.finished = pos, 0
+            if dat:
+                prev = os.pread(fd, 8, pos - 8) if j else b"\0" * 8
+                cargo.last_t, cargo.time_ovfs = int.from_bytes(prev[:4], "little"), 0
+            else:
+                cargo.last_t, cargo.time_high = 0, time_high
+            n = 0
+            for b in batches(size):
+                n += b.n
+                if check is not None:
+                    check(b)
+                yield b
+            yield {"stripe": j}
+            if n < size:
+                return
+            pos = int(info.start_byte)
+            if not dat:
+                time_high = int(cargo.time_high)
+        elif dat:
+            pos += 8 * size
+        else:
+            pos, time_high = _step_over(fd, buf, pos, end, size, time_high)
+            if pos is None:
+                return
+        j += 1
+
+
+def _step_over(fd, buf: np.ndarray, pos: int, end: int, size: int, time_high: int):
+    """EVT 2.0: ``(byte after the size-th event word from pos, time_high in force there)``, or
+    ``(None, None)`` when the file has fewer than ``size`` events after ``pos``."""
+    start, need = pos, size
+    is_ev = np.empty(len(buf), dtype=bool)
+    lim = np.uint32(2 << 28)
+    while pos < end:
+        k = min(len(buf), (end - pos) // 4)
+        got = os.preadv(fd, [memoryview(buf[:k]).cast("B")], pos) // 4
+        if got <= 0:
+            return None, None
+        words = buf[:got]
+        ev = np.less(words, lim, out=is_ev[:got])
+        c = int(np.count_nonzero(ev))
+        if c < need:
+            need -= c
+            pos += 4 * got
+            continue
+        i = int(np.flatnonzero(ev)[need - 1]) + 1      # words of this block up to the size-th event
+        stop = pos + 4 * i
+        return stop, _time_high_before(fd, buf, start, stop, time_high)
+    return None, None
+
+
+def _time_high_before(fd, buf: np.ndarray, start: int, stop: int, time_high: int) -> int:
+    """The last EVT 2.0 TIME_HIGH value in bytes [start, stop), else ``time_high``."""
+    hi = stop
+    while hi > start:
+        lo = max(start, hi - 4 * len(buf))
+        k = (hi - lo) // 4
+        got = os.preadv(fd, [memoryview(buf[:k]).cast("B")], lo) // 4
+        words = buf[:got]
+        th = np.flatnonzero((words >> np.uint32(28)) == np.uint32(0x8))
+        if th.size:
+            return int(words[th[-1]] & np.uint32(0xFFFFFFF))
+        hi = lo
+    return time_high
 
 
 def _selftest(kind: str):

@@ -157,13 +157,21 @@ def _open(path: Path, raw: bool) -> Source:
     sensor = geometry or CELEX5_SENSOR
     label = enc.upper() if raw else "DAT"
 
-    def chunks(n: int):
-        yield from (a for a in _sandbox.stream(enc, path, n, source=str(path), label=label)
-                    if not isinstance(a, dict))
+    words = (nbody - 2) // 8 if enc == "dat" else nbody // 4     # EVT 2.0: an upper bound of the events
 
-    return Source(fmt, path, sensor, chunks, sensor_from_file=geometry is not None,
-                  duration_us=_stored(lines, "duration_us"), meta=meta,
-                  max_gap_us=max_gap, n_events_stored=_stored(lines, "events"))
+    def chunks(n: int):
+        size = _sandbox.stripe_events(n, words, path) if enc in ("dat", "evt2") else None
+        if size is None:
+            gen = _sandbox.stream(enc, path, n, source=str(path), label=label)
+        else:   # a large file: two decoders side by side
+            gen = _sandbox.striped(enc, path, n, size, source=str(path), label=label, wraps32=enc == "dat",
+                                   check=(*src.sensor_size, max_gap))
+        yield from (a for a in gen if not isinstance(a, dict))
+
+    src = Source(fmt, path, sensor, chunks, sensor_from_file=geometry is not None,
+                 duration_us=_stored(lines, "duration_us"), meta=meta,
+                 max_gap_us=max_gap, n_events_stored=_stored(lines, "events"))
+    return src
 
 
 def open_dat(path: Path) -> Source:
