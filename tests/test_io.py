@@ -17,7 +17,7 @@ from neuromap.events import io
 from neuromap.cli import main
 from neuromap.errors import UserError
 from neuromap.events import EVENT_DTYPE, Recording, make_events
-from neuromap.events.io import _sandbox, hdf5, npz, prophesee
+from neuromap.events.io import _sandbox, _striped, hdf5, npz, prophesee
 
 WRITABLE = (".npz", ".csv", ".h5", ".hdf5", ".aedat4", ".dat", ".raw")
 SENSOR = (64, 48)
@@ -1140,15 +1140,15 @@ def test_damaged_files_read_the_same_with_and_without_lending(tmp_path, monkeypa
 @pytest.fixture
 def small_stripes(monkeypatch):
     """Stripes of two chunks (the smallest), and a count of the reads that were striped."""
-    monkeypatch.setattr(_sandbox, "STRIPE_MIN_EVENTS", 0)
+    monkeypatch.setattr(_striped, "STRIPE_MIN_EVENTS", 0)
     calls = []
-    real = _sandbox.striped
+    real = _striped.striped
 
     def counted(*a, **kw):
         calls.append(a[3])
         return real(*a, **kw)
 
-    monkeypatch.setattr(_sandbox, "striped", counted)
+    monkeypatch.setattr(_striped, "striped", counted)
     return calls
 
 
@@ -1162,7 +1162,7 @@ def _outcome(f, n=500):
 
 def _one_decoder(f, n=500):
     with pytest.MonkeyPatch.context() as m:
-        m.setattr(_sandbox, "stripe_events", lambda *a, **kw: None)
+        m.setattr(_striped, "stripe_events", lambda *a, **kw: None)
         return _outcome(f, n)
 
 
@@ -1209,10 +1209,10 @@ def test_striped_evt2_reads_what_one_decoder_reads(tmp_path_factory, data):
              for i in rng.integers(1, n + n // 60 + 2, k)]
     f = _evt2_file(tmp / "f.raw", t, x, y, p, extra)
     with pytest.MonkeyPatch.context() as m:
-        m.setattr(_sandbox, "STRIPE_MIN_EVENTS", 0)
+        m.setattr(_striped, "STRIPE_MIN_EVENTS", 0)
         striped = []
-        real = _sandbox.striped
-        m.setattr(_sandbox, "striped", lambda *a, **kw: striped.append(1) or real(*a, **kw))
+        real = _striped.striped
+        m.setattr(_striped, "striped", lambda *a, **kw: striped.append(1) or real(*a, **kw))
         got = _outcome(f)
     assert striped                       # (more than two stripes' worth of words: striped)
     want = _one_decoder(f)
@@ -1289,12 +1289,12 @@ def test_stripe_policy(tmp_path):
     """Striped only for files of two stripes or more (stripes of at least STRIPE_MIN_EVENTS and two
     chunks), chunks no larger than a slot, and files in the page cache."""
     n = 1_000_000
-    assert _sandbox.stripe_events(n, 2 * _sandbox.STRIPE_MIN_EVENTS - 1) is None
-    assert _sandbox.stripe_events(n, 2 * _sandbox.STRIPE_MIN_EVENTS) == _sandbox.STRIPE_MIN_EVENTS
-    assert _sandbox.stripe_events(300_000, 10 ** 8) == 2_100_000      # a multiple of the chunk
-    assert _sandbox.stripe_events(2_000_000, 10 ** 9) is None        # larger than a slot
+    assert _striped.stripe_events(n, 2 * _striped.STRIPE_MIN_EVENTS - 1) is None
+    assert _striped.stripe_events(n, 2 * _striped.STRIPE_MIN_EVENTS) == _striped.STRIPE_MIN_EVENTS
+    assert _striped.stripe_events(300_000, 10 ** 8) == 2_100_000      # a multiple of the chunk
+    assert _striped.stripe_events(2_000_000, 10 ** 9) is None        # larger than a slot
     f = tmp_path / "f.bin"
     f.write_bytes(b"\0" * 100_000)
-    assert _sandbox.in_page_cache(f)                                  # just written
-    assert _sandbox.stripe_events(n, 10 ** 8, f) == _sandbox.STRIPE_MIN_EVENTS
-    assert not _sandbox.in_page_cache(tmp_path / "missing")
+    assert _striped.in_page_cache(f)                                  # just written
+    assert _striped.stripe_events(n, 10 ** 8, f) == _striped.STRIPE_MIN_EVENTS
+    assert not _striped.in_page_cache(tmp_path / "missing")

@@ -5,11 +5,11 @@ Why: on damaged files these libraries can abort the interpreter or loop forever 
 
 * a **zygote** (``python -c "...zygote_main(fd)"``, started once per neuromap process, on first
   use) imports numpy and the decoders and then only forks workers on request;
-* a **worker** serves any number of files over a socket, and hands the decoded events over in
-  a shared-memory file (four 16 MB slots, a memfd; the socket carries only their slot numbers);
-  a worker that is not needed any more is
-  kept for reuse (at most :data:`MAX_IDLE`), one that crashed, stalled or was abandoned mid-file is
-  killed and replaced (one fork, tens of ms);
+* a **worker** serves any number of files over a socket, and hands the decoded events over in a
+  shared-memory file (four 16 MB slots, a memfd; the socket carries only their slot numbers); an
+  idle worker is kept for reuse (at most :data:`MAX_IDLE`), one that crashed, stalled or was
+  abandoned mid-file is killed and replaced (one fork, tens of ms); two workers may decode one
+  file at once (:mod:`neuromap.events.io._striped`);
 * the parent waits for each message at most :data:`TIMEOUT_S` seconds (environment variable
   ``NEUROMAP_DECODER_TIMEOUT_S``); a decoder that makes no progress for that long is killed and the
   file reported as damaged.
@@ -22,7 +22,6 @@ which the registry may hand on without a copy), and raises UserError.
 from __future__ import annotations
 
 import atexit
-import inspect
 import json
 import mmap
 import os
@@ -273,131 +272,13 @@ def stream(kind: str, path, chunk_events: int, *, source: str,
            label: str) -> Iterator[Union[dict, np.ndarray, tuple, Batch]]:
     """Decode ``path`` with decoder ``kind`` in a worker; yield header dicts and event arrays.
 
-    Raises UserError naming ``source`` when the decoder reports an error, crashes or stalls.
-    A worker whose reply was read to its end is reused; closing the generator before that kills it
-    (it may be blocked writing to the socket, or wait for slots never acknowledged); chunks it
-    lent stay valid (their memory lives as long as they do).
-    """
+    Raises UserError naming ``source`` when the decoder reports an error, crashes or stalls. A
+    worker whose reply was read to its end is reused; closing the generator before that kills it
+    (it may be blocked writing to the socket, or wait for slots never acknowledged); chunks it lent
+    stay valid (their memory lives as long as they do)."""
     w = _acquire()
     _request(w, {"kind": kind, "path": str(path), "chunk": int(chunk_events)}, source, label)
     yield from _replies(w, source, label)
-
-
-#: Striped decoding (:func:`striped`): stripes of at least this many events, and at least two
-#: chunks; files of fewer than two stripes are decoded by one worker. (Measured on 20 M-event
-#: files, 1 M-event chunks, median ms per million events: DAT 3.00 with two-chunk stripes, 3.25
-#: with four, 3.66 with one worker; EVT 2.0 2.71, 2.84 and 3.27.)
-STRIPE_MIN_EVENTS = 2_000_000
-
-
-def stripe_events(chunk_events: int, events: int, path=None) -> Optional[int]:
-    """Events per stripe for :func:`striped` decoding of a file of about ``events`` events read in
-    ``chunk_events`` chunks (a multiple of it), or None when one worker should decode it: a file
-    of fewer than two stripes, chunks larger than a slot (the decoder's batches must be the
-    chunks), or a file ``path`` not in the page cache (:func:`in_page_cache`)."""
-    n = int(chunk_events)
-    if n < 1 or n * EVENT_DTYPE.itemsize > SLOT_BYTES:
-        return None
-    size = n * max(2, -(-STRIPE_MIN_EVENTS // n))
-    if events < 2 * size or (path is not None and not in_page_cache(path)):
-        return None
-    return size
-
-
-def in_page_cache(path, samples: int = 8) -> bool:
-    """Whether ``samples`` bytes spread over the file are in the page cache (``RWF_NOWAIT`` reads).
-    Why: a file read from disk is bound by the disk, and two decoders reading two places of it
-    were slower than one (measured, 20 M-event DAT file not in the cache: 6.7-8.5 ms per million
-    events striped against 5.8-6.3 with one decoder; EVT 2.0 4.5-5.7 against 5.1-5.9)."""
-    flag = getattr(os, "RWF_NOWAIT", None)
-    if flag is None:
-        return False
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:
-        return False
-    try:
-        size = os.fstat(fd).st_size
-        buf = bytearray(1)
-        for i in range(samples):
-            if os.preadv(fd, [buf], size * i // samples, flag) != 1:
-                return False
-        return True
-    except OSError:      # BlockingIOError: not in the cache
-        return False
-    finally:
-        os.close(fd)
-
-
-def striped(kind: str, path, chunk_events: int, size: int, *, source: str, label: str,
-            wraps32: bool = False, check=None) -> Iterator[Union[dict, np.ndarray, tuple, Batch]]:
-    r"""What :func:`stream` yields, decoded by two workers side by side: worker :math:`i` decodes
-    stripes :math:`i, i + 2, \ldots` of ``size`` events (:func:`neuromap.events.io._worker._stripes`
-    says how each finds its stripes and the decoder's state at their start), and the stripes are
-    yielded in turn, so in file order. With ``wraps32`` (DAT), t of stripe :math:`j > 0` comes
-    decoded from zero 32-bit wraps and :math:`2^{32} \lfloor t_{\mathrm{prev}} / 2^{32} \rfloor`
-    is added in place (:math:`t_{\mathrm{prev}}`: the last timestamp before the stripe).
-    ``check`` = (W, H, max_gap): each decoder also checks its batches' records where they lie,
-    while they are in its cache (:func:`neuromap.events.io._lend.check_batch`; ``Batch.checked``
-    says it passed), so that the registry looks only at their first and last timestamps.
-    Why: expelliarmus decodes on one core; two decoders on a 2-core machine cut the read's wall time
-    (benchmarks/README.md)."""
-    workers = [_acquire()]
-    try:
-        workers.append(_acquire())
-    except BaseException:
-        _release(workers[0])
-        raise
-    if any(w.shm is None for w in workers):      # no shared memory here: one worker, as stream()
-        _release(workers.pop())
-        _request(workers[0], {"kind": kind, "path": str(path), "chunk": int(chunk_events)}, source, label)
-        yield from _replies(workers[0], source, label)
-        return
-    gens = []
-    try:
-        for i, w in enumerate(workers):
-            _request(w, {"kind": kind, "path": str(path), "chunk": int(chunk_events),
-                         "stripes": [i, len(workers), int(size)],
-                         **({"check": [int(check[0]), int(check[1]), int(check[2] or 0)]} if check else {})},
-                     source, label)
-            gens.append(_replies(w, source, label, peers=workers))
-        j, last_t = 0, None
-        while True:
-            base = (last_t >> 32) << 32 if wraps32 and j and last_t else 0
-            for item in gens[j % 2]:
-                if isinstance(item, dict) and "stripe" in item:
-                    if item["stripe"] != j:
-                        raise UserError(f"{source}: internal: the {label} decoders' stripes came out of order")
-                    break
-                t = _times(item)
-                if t is not None and len(t):
-                    if base:
-                        t += base
-                    last_t = int(t[-1])
-                del t
-                yield item
-                del item
-            else:
-                break                   # the end of the file: this decoder has no stripe j
-            j += 1
-        for _ in gens[(j + 1) % 2]:     # the other one has none after it either: read its end
-            raise UserError(f"{source}: internal: a {label} decoder went on past the end of the file")
-    finally:
-        for k, w in enumerate(workers):
-            if k >= len(gens) or inspect.getgeneratorstate(gens[k]) == inspect.GEN_CREATED:
-                w.kill()                # (its generator never ran, so it would not)
-            else:
-                gens[k].close()
-
-
-def _times(item) -> Optional[np.ndarray]:
-    if isinstance(item, Batch):
-        return item.cols[0]
-    if isinstance(item, tuple):
-        return item[0]
-    if isinstance(item, np.ndarray):
-        return item["t"]
-    return None
 
 
 def _request(w: _Worker, req: dict, source, label: str) -> None:
@@ -443,7 +324,6 @@ def _replies(w: _Worker, source, label: str, peers=()) -> Iterator[Union[dict, n
                                 if isinstance(msg.get("checked"), list) and len(msg["checked"]) == 3:
                                     batch.checked = tuple(int(v) for v in msg["checked"])
                                 items.append((batch, slot))
-                                del batch
                                 continue
                             rows = np.frombuffer(w.shm, dtype=st, count=count, offset=slot * SLOT_BYTES)
                             cols = [rows[f] for f in msg["fields"]]

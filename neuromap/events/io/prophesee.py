@@ -34,7 +34,7 @@ from pathlib import Path
 from neuromap.errors import UserError
 from neuromap.events import CELEX5_SENSOR, Recording
 from neuromap.events.io import Format, Source, register
-from neuromap.events.io import _sandbox, cameras
+from neuromap.events.io import _sandbox, _striped, cameras
 
 HEADER_LIMIT = 1 << 16
 _ENCODINGS = {"2.0": "evt2", "3.0": "evt3", "evt2": "evt2", "evt3": "evt3", "2": "evt2", "3": "evt3"}
@@ -160,11 +160,11 @@ def _open(path: Path, raw: bool) -> Source:
     words = (nbody - 2) // 8 if enc == "dat" else nbody // 4     # EVT 2.0: an upper bound of the events
 
     def chunks(n: int):
-        size = _sandbox.stripe_events(n, words, path) if enc in ("dat", "evt2") else None
+        size = _striped.stripe_events(n, words, path) if enc in ("dat", "evt2") else None
         if size is None:
             gen = _sandbox.stream(enc, path, n, source=str(path), label=label)
         else:   # a large file: two decoders side by side
-            gen = _sandbox.striped(enc, path, n, size, source=str(path), label=label, wraps32=enc == "dat",
+            gen = _striped.striped(enc, path, n, size, source=str(path), label=label, wraps32=enc == "dat",
                                    check=(*src.sensor_size, max_gap))
         yield from (a for a in gen if not isinstance(a, dict))
 
