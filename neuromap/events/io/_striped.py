@@ -1,4 +1,4 @@
-"""Decoding one Prophesee DAT or EVT 2.0 file with two decoder processes at once, in stripes.
+r"""Decoding one Prophesee DAT or EVT 2.0 file with two decoder processes at once, in stripes.
 
 expelliarmus decodes on one core. A file of at least two stripes (two chunks each) that is in the
 page cache is decoded by two workers of :mod:`neuromap.events.io._sandbox` side by side: worker
