@@ -17,8 +17,7 @@ Why: on damaged files these libraries can abort the interpreter or loop forever 
 Use :func:`stream`: it yields header dicts, EVENT_DTYPE arrays, ``(t, x, y, p)`` column tuples
 (views of a shared-memory slot, valid until the next item is asked for: the registry packs and
 validates them at once) and :class:`Batch` objects (records laid out as EVENT_DTYPE in a slot,
-which the registry may hand on without a copy), and raises UserError.
-"""
+which the registry may hand on without a copy), and raises UserError."""
 from __future__ import annotations
 
 import atexit
@@ -256,13 +255,14 @@ def _records(buf: bytes):
         pos += size
 
 
-def _give_back(w: _Worker, slot: Optional[int], source, label: str) -> None:
-    """Acknowledge ``slot`` (None: the lent slots whose chunks are gone) to the worker."""
+def _give_back(ws, slot: Optional[int], source, label: str) -> None:
+    """Acknowledge ``slot`` to worker ``ws[0]`` (None: to each of ``ws``, its lent slots whose chunks are gone)."""
     try:
         if slot is None:
-            w.reclaim()
+            for w in ws:
+                w.reclaim()
         else:
-            w.conn.send_bytes(b"A" + bytes([slot]))
+            ws[0].conn.send_bytes(b"A" + bytes([slot]))
     except (OSError, EOFError):
         raise UserError(f"{source}: the {label} decoder crashed on this file; the file is "
                         f"damaged or not a valid {label} file") from None
@@ -290,13 +290,12 @@ def _request(w: _Worker, req: dict, source, label: str) -> None:
 
 
 def _replies(w: _Worker, source, label: str, peers=()) -> Iterator[Union[dict, np.ndarray, tuple, Batch]]:
-    """The replies of ``w`` to its request, to their end (see :func:`stream`); ``peers``: the
-    workers whose lent slots are given back while waiting (all those of one striped read)."""
+    """The replies of ``w`` to its request, to their end (:func:`stream`); ``peers``: the list of
+    workers whose lent slots are given back meanwhile (one striped read's; ``w`` leaves it at its end)."""
     done = False
     try:
         while not done:
-            for x in peers or (w,):
-                _give_back(x, None, source, label)
+            _give_back(peers or (w,), None, source, label)
             if not w.conn.poll(TIMEOUT_S):
                 raise UserError(f"{source}: the {label} decoder made no progress for {TIMEOUT_S:g} s "
                                 f"(the file is probably damaged)")
@@ -365,8 +364,7 @@ def _replies(w: _Worker, source, label: str, peers=()) -> Iterator[Union[dict, n
                 if isinstance(item, tuple) and len(item) == 2 and isinstance(item[0], Batch):
                     batch, slot = item
                     del item
-                    for x in peers or (w,):
-                        _give_back(x, None, source, label)
+                    _give_back(peers or (w,), None, source, label)
                     batch.can_lend = len(w.lent) < MAX_LENT
                     yield batch         # cols valid until the consumer asks for the next item
                     ref = batch.drop()
@@ -374,13 +372,13 @@ def _replies(w: _Worker, source, label: str, peers=()) -> Iterator[Union[dict, n
                     if ref is not None:
                         w.lent[slot] = ref
                     else:
-                        _give_back(w, slot, source, label)
+                        _give_back((w,), slot, source, label)
                     continue
                 if isinstance(item, tuple) and len(item) == 2 and isinstance(item[0], tuple):
                     cols, slot = item
                     yield cols          # valid until the consumer asks for the next item
                     del cols
-                    _give_back(w, slot, source, label)
+                    _give_back((w,), slot, source, label)
                     continue
                 if isinstance(item, dict):
                     if "user_error" in item:
@@ -394,6 +392,8 @@ def _replies(w: _Worker, source, label: str, peers=()) -> Iterator[Union[dict, n
         done = False
         raise
     finally:
+        if w in peers:
+            peers.remove(w)     # no longer this read's: another may take it once released
         if done:
             _release(w)
         else:

@@ -75,14 +75,14 @@ def striped(kind: str, path, chunk_events: int, size: int, *, source: str, label
     r"""What :func:`~neuromap.events.io._sandbox.stream` yields, decoded by two workers side by
     side: worker :math:`i` decodes stripes :math:`i, i + 2, \ldots` of ``size`` events
     (:func:`decode_stripes` says how each finds its stripes and the decoder's state at their
-    start), and the stripes are yielded in turn, so in file order. With ``wraps32`` (DAT), t of stripe :math:`j > 0` comes
-    decoded from zero 32-bit wraps and :math:`2^{32} \lfloor t_{\mathrm{prev}} / 2^{32} \rfloor`
-    is added in place (:math:`t_{\mathrm{prev}}`: the last timestamp before the stripe).
-    ``check`` = (W, H, max_gap): each decoder also checks its batches' records where they lie,
-    while they are in its cache (:func:`neuromap.events.io._lend.check_batch`; ``Batch.checked``
-    says it passed), so that the registry looks only at their first and last timestamps.
-    Why: expelliarmus decodes on one core; two decoders on a 2-core machine cut the read's wall time
-    (benchmarks/README.md)."""
+    start), and the stripes are yielded in turn, so in file order. With ``wraps32`` (DAT), t of
+    stripe :math:`j > 0` comes decoded from zero 32-bit wraps and
+    :math:`2^{32} \lfloor t_{\mathrm{prev}} / 2^{32} \rfloor` is added in place
+    (:math:`t_{\mathrm{prev}}`: the last timestamp before the stripe). ``check`` = (W, H,
+    max_gap): each decoder also checks its batches' records where they lie, while they are in its
+    cache (:func:`neuromap.events.io._lend.check_batch`; ``Batch.checked`` says it passed), so that
+    the registry looks only at their first and last timestamps. Why: expelliarmus decodes on one
+    core; two decoders on a 2-core machine cut the read's wall time (benchmarks/README.md)."""
     workers = [_sandbox._acquire()]
     try:
         workers.append(_sandbox._acquire())
@@ -94,14 +94,14 @@ def striped(kind: str, path, chunk_events: int, size: int, *, source: str, label
             _sandbox._release(w)
         yield from _sandbox.stream(kind, path, chunk_events, source=source, label=label)
         return
-    gens = []
+    gens, peers = [], list(workers)
     try:
         for i, w in enumerate(workers):
             _sandbox._request(w, {"kind": kind, "path": str(path), "chunk": int(chunk_events),
                                   "stripes": [i, len(workers), int(size)],
                                   **({"check": [int(check[0]), int(check[1]), int(check[2] or 0)]} if check else {})},
                               source, label)
-            gens.append(_sandbox._replies(w, source, label, peers=workers))
+            gens.append(_sandbox._replies(w, source, label, peers=peers))
         j, last_t = 0, None
         while True:
             base = (last_t >> 32) << 32 if wraps32 and j and last_t else 0
@@ -150,9 +150,9 @@ def decode_stripes(encoding: str, read, rec, cargo, fpath, fd, batches, first: i
                    check=None):
     r"""Decode stripes ``first``, ``first + step``, ... of the file, each ``size`` events (the last
     one shorter), and step over the others' stripes: ``step`` decoder processes, each given another
-    ``first``, decode one file side by side (the parent takes their stripes in turn, see
-    :func:`striped`). ``batches(k)`` decodes k events from ``cargo``'s position into the slots. Yields each stripe's batches, then
-    ``{"stripe": j}``; returns at the end of the file.
+    ``first``, decode one file side by side (the parent takes their stripes in turn,
+    :func:`striped`). ``batches(k)`` decodes k events from ``cargo``'s position into the slots.
+    Yields each stripe's batches, then ``{"stripe": j}``; returns at the end of the file.
 
     A stripe starts where expelliarmus' sequential decoding would have its ``(j * size)``-th event
     and with its state there, so the batches are the ones it decodes (``size`` is a multiple of
