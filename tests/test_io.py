@@ -1099,6 +1099,17 @@ def test_in_place_check_agrees_with_the_packing_kernel(data):
                           checked=(W, H, int(max_gap or 0)) if alone else None) == lent
 
 
+def _mutants(tmp_path, good: bytes, body: int, ext: str, rng, k: int = 30):
+    """``k`` copies of file ``good`` with 1-3 random bytes after its header (at ``body``) changed."""
+    for j in range(k):
+        data = bytearray(good)
+        for i in rng.integers(body, len(data), int(rng.integers(1, 4))):
+            data[int(i)] = int(rng.integers(0, 256))
+        f = tmp_path / f"m{j}{ext}"
+        f.write_bytes(bytes(data))
+        yield f
+
+
 @pytest.mark.parametrize("ext", (".dat", ".raw"))
 def test_damaged_files_read_the_same_with_and_without_lending(tmp_path, monkeypatch, ext):
     """Random byte mutations of a DAT / EVT2 file read at 500-event chunks (every full batch a
@@ -1118,12 +1129,7 @@ def test_damaged_files_read_the_same_with_and_without_lending(tmp_path, monkeypa
         except UserError as exc:
             return str(exc)
 
-    for k in range(30):
-        data = bytearray(good)
-        for i in rng.integers(body, len(data), int(rng.integers(1, 4))):
-            data[int(i)] = int(rng.integers(0, 256))
-        f = tmp_path / f"m{k}{ext}"
-        f.write_bytes(bytes(data))
+    for f in _mutants(tmp_path, good, body, ext, rng):
         got = outcome(f)
         with monkeypatch.context() as m:
             m.setattr(io, "check_in_place", lambda *a, **kw: False)
@@ -1247,12 +1253,7 @@ def test_damaged_files_read_the_same_striped(tmp_path, small_stripes, ext):
     _, body, _ = prophesee._header_lines(good, stop_at_end=False)
     rng = np.random.default_rng(5)
     failed = 0
-    for k in range(30):
-        data = bytearray(good)
-        for i in rng.integers(body, len(data), int(rng.integers(1, 4))):
-            data[int(i)] = int(rng.integers(0, 256))
-        f = tmp_path / f"m{k}{ext}"
-        f.write_bytes(bytes(data))
+    for f in _mutants(tmp_path, good, body, ext, rng):
         want = _one_decoder(f)
         _same(_outcome(f), want)
         failed += isinstance(want, str)
