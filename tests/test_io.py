@@ -1299,3 +1299,64 @@ def test_stripe_policy(tmp_path):
     assert _striped.in_page_cache(f)                                  # just written
     assert _striped.stripe_events(n, 10 ** 8, f) == _striped.STRIPE_MIN_EVENTS
     assert not _striped.in_page_cache(tmp_path / "missing")
+
+
+# ------------------------------------------------------------- CSV: a block parsed in two halves
+@settings(max_examples=60, deadline=None)
+@given(st.data())
+def test_csv_halves_read_what_one_pass_reads(tmp_path_factory, data):
+    """neuromap's CSV parser takes a block in two halves at once (split after the first line end
+    past the middle, the second half in a thread); with blocks of 64-4096 bytes: the same events,
+    chunk sizes and errors (or the same fallback to pyarrow or pandas) as one pass, whatever rows
+    the parser does not read and wherever they fall."""
+    from neuromap.events.io import csv as nmcsv
+
+    n = data.draw(st.integers(0, 400))
+    rng = np.random.default_rng(data.draw(st.integers(0, 2 ** 32 - 1)))
+    t = np.sort(rng.integers(0, 10 ** data.draw(st.integers(1, 12)), n))
+    rows = [f"{a},{b},{c},{d}" for a, b, c, d in zip(t, rng.integers(0, SENSOR[0], n),
+                                                      rng.integers(0, SENSOR[1], n), rng.integers(0, 2, n))]
+    odd = ["1.5,2,3,1", " 7,1,1,0", "5,,1,1", "# a comment", "9,1,1,-1", "12345678901234567890,1,1,1",
+           "3,2,1,2", "4,1,1"]
+    for _ in range(data.draw(st.integers(0, 3))):
+        rows.insert(int(rng.integers(0, len(rows) + 1)), str(rng.choice(odd)))
+    eol = data.draw(st.sampled_from(["\n", "\r\n"]))
+    text = f"# sensor_size={SENSOR[0]},{SENSOR[1]}\nt,x,y,p\n" + eol.join(rows) + (eol if data.draw(st.booleans()) else "")
+    f = tmp_path_factory.mktemp("csvhalves") / "r.csv"
+    f.write_text(text)
+    chunk = data.draw(st.sampled_from([1, 7, 50, 1000]))
+    block = data.draw(st.sampled_from([64, 200, 1024, 4096]))
+
+    def read(split_min):
+        with pytest.MonkeyPatch.context() as m:
+            m.setattr(nmcsv, "FAST_BLOCK", block)
+            m.setattr(nmcsv, "SPLIT_MIN_BYTES", split_min)
+            try:
+                chunks = [c.copy() for c in io.iter_chunks(f, chunk, allow_empty=True)]
+                return [len(c) for c in chunks], (np.concatenate(chunks) if chunks else None)
+            except UserError as exc:
+                return str(exc), None
+
+    (sizes, ev), (want_sizes, want_ev) = read(32), read(1 << 40)
+    assert sizes == want_sizes
+    if want_ev is not None:
+        np.testing.assert_array_equal(ev, want_ev)
+
+
+def test_csv_halves_are_taken(tmp_path, monkeypatch):
+    """A neuromap CSV of 5000 rows in 4 kB blocks: every block parsed in two halves, the events and
+    chunk sizes those of one pass."""
+    from neuromap.events.io import csv as nmcsv
+
+    ev = _events(5000)
+    f = _write(tmp_path, Recording(ev, SENSOR, None), ".csv")
+    monkeypatch.setattr(nmcsv, "FAST_BLOCK", 4096)
+    one = [c.copy() for c in io.iter_chunks(f, 333)]
+    splits = []
+    real = nmcsv._line_after
+    monkeypatch.setattr(nmcsv, "_line_after", lambda *a: splits.append(real(*a)) or splits[-1])
+    monkeypatch.setattr(nmcsv, "SPLIT_MIN_BYTES", 1024)
+    two = [c.copy() for c in io.iter_chunks(f, 333)]
+    assert len(splits) > 10 and min(splits) > 0
+    assert [len(c) for c in two] == [len(c) for c in one]
+    np.testing.assert_array_equal(np.concatenate(two), ev)

@@ -29,7 +29,7 @@ import numpy as np
 import pandas as pd
 
 from neuromap.errors import UserError
-from neuromap.events import CELEX5_SENSOR, Recording
+from neuromap.events import CELEX5_SENSOR, EVENT_DTYPE, Recording
 from neuromap.events.io import ChunkPool, Format, Source, register, to_events
 
 _META = re.compile(r"#\s*sensor_size=(\d+),(\d+)(?:\s+duration_us=(\d+))?(?:\s+events=(\d+))?")
@@ -74,6 +74,9 @@ ARROW_BLOCK = 16 << 20
 #: Block of the file the numba parser reads at a time (bytes), and the longest row it takes.
 FAST_BLOCK = 8 << 20
 FAST_MAX_ROW = 4096
+#: A block of at least this many bytes is parsed as two halves at once, the second in a thread of
+#: its own (the parser holds no GIL), where the process may use two cores.
+SPLIT_MIN_BYTES = 1 << 20
 _KERNEL = []
 
 
@@ -161,7 +164,12 @@ def _fast_chunks(path: Path, n: int, skip_rows: int, state: dict):
     """Reader 1: EVENT_DTYPE arrays of ``n`` events (the last one shorter) parsed by
     :func:`_parse_kernel`; returns True at the end of the file, False at the first row it does not
     read (``state["rows"]`` says how many data rows it yielded) or when the header is not
-    ``t,x,y,p`` (then it reads nothing)."""
+    ``t,x,y,p`` (then it reads nothing). A block is parsed in two halves at once (split after the
+    first line end past its middle; :data:`SPLIT_MIN_BYTES`), the rows of the second taken only
+    when the first was read to its end, so the rows and the row it stops at are the ones one pass
+    gives."""
+    from concurrent.futures import ThreadPoolExecutor
+
     with open(path, "rb") as f:
         for _ in range(skip_rows):
             f.readline(FAST_MAX_ROW)
@@ -174,31 +182,74 @@ def _fast_chunks(path: Path, n: int, skip_rows: int, state: dict):
         offset = f.tell()     # of buf[have] in the file
         have, final, status = 0, False, 0
         pool = ChunkPool(n)
-        out, k = pool.take(), 0
-        while not final:
-            _advise(fd, offset + FAST_BLOCK, FAST_BLOCK)     # the next block, read ahead by the kernel
-            got = f.readinto(memoryview(buf)[have:have + FAST_BLOCK])
-            final = got == 0
-            end = have + got
-            offset += got
-            pos = 0
-            while True:
-                pos, k, status = parse(buf, pos, end, final, out, k)
-                if status == 1:
-                    state["rows"] += k
-                    yield out
-                    out, k = pool.take(), 0
-                    continue
-                break
-            if status == 2 or end - pos > FAST_MAX_ROW:
-                status = 2
-                break
-            buf[:end - pos] = buf[pos:end]     # the row cut at the block's end comes first next time
-            have = end - pos
-    if k:
-        state["rows"] += k
-        yield out[:k]
+        out = [pool.take(), 0]      # the chunk being filled, and its rows
+
+        def emit(rows: np.ndarray):
+            """Copy ``rows`` into the chunks, yielding each one filled."""
+            j = 0
+            while j < len(rows):
+                c = min(n - out[1], len(rows) - j)
+                out[0][out[1]:out[1] + c] = rows[j:j + c]
+                out[1] += c
+                j += c
+                if out[1] == n:
+                    state["rows"] += n
+                    yield out[0]
+                    out[:] = [pool.take(), 0]
+
+        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+        ex = ThreadPoolExecutor(1, thread_name_prefix="neuromap-csv") if cores > 1 else None
+        halves = None
+        try:
+            while not final:
+                _advise(fd, offset + FAST_BLOCK, FAST_BLOCK)     # the next block, read ahead by the kernel
+                got = f.readinto(memoryview(buf)[have:have + FAST_BLOCK])
+                final = got == 0
+                end = have + got
+                offset += got
+                pos, one_pass = 0, True
+                mid = _line_after(buf, end // 2, end) if ex is not None and end >= SPLIT_MIN_BYTES else -1
+                if mid > 0:
+                    if halves is None:     # (8 bytes the shortest row, "0,0,0,0\n")
+                        halves = [np.empty((len(buf) // 2 + FAST_MAX_ROW) // 8 + 2, EVENT_DTYPE) for _ in "12"]
+                    second = ex.submit(parse, buf, mid, end, final, halves[1], 0)
+                    p1, k1, s1 = parse(buf, 0, mid, False, halves[0], 0)
+                    p2, k2, s2 = second.result()
+                    yield from emit(halves[0][:k1])
+                    pos = p1
+                    if s1 == 0 and p1 == mid and s2 != 1:   # the first half read to its end
+                        yield from emit(halves[1][:k2])
+                        pos, status, one_pass = p2, s2, False
+                    elif s1 == 2:                           # a row it does not read, in the first half
+                        status, one_pass = 2, False
+                if one_pass:                                # (else on from p1, as one pass would)
+                    while True:
+                        pos, k, status = parse(buf, pos, end, final, out[0], out[1])
+                        out[1] = k
+                        if status == 1:
+                            state["rows"] += k
+                            yield out[0]
+                            out[:] = [pool.take(), 0]
+                            continue
+                        break
+                if status == 2 or end - pos > FAST_MAX_ROW:
+                    status = 2
+                    break
+                buf[:end - pos] = buf[pos:end]     # the row cut at the block's end comes first next time
+                have = end - pos
+        finally:
+            if ex is not None:
+                ex.shutdown(wait=True)
+    if out[1]:
+        state["rows"] += out[1]
+        yield out[0][:out[1]]
     return status != 2
+
+
+def _line_after(buf: np.ndarray, a: int, end: int) -> int:
+    """The index just after the first line end in ``buf[a:min(end, a + FAST_MAX_ROW)]``, or -1."""
+    hit = np.flatnonzero(buf[a:min(end, a + FAST_MAX_ROW)] == 10)
+    return a + int(hit[0]) + 1 if hit.size else -1
 
 
 def _advise(fd: int, offset: int, length: int) -> None:
