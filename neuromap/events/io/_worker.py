@@ -106,13 +106,8 @@ def zygote_main(ctl_fd: int, expected: str = "") -> None:
         if forked and not warm and not select.select([ctl], [], [], 0.05)[0]:
             # idle after the first fork: load the batch check's numba kernel, so that the workers
             # forked from now on check their batches themselves (_batch_check) without the import
-            from neuromap.events.io import _lend
-
             warm = True
-            try:
-                _lend.warm()
-            except Exception:     # pragma: no cover - then the parent checks every batch
-                pass
+            _load_kernel()
         try:
             msg, fds, _, _ = socket.recv_fds(ctl, 16, 4)
         except (OSError, InterruptedError):
@@ -177,6 +172,8 @@ def serve(conn, shm_fd=None) -> None:
         os.close(shm_fd)
     slots = Slots(conn, shm) if shm is not None else None
     while True:
+        if _WANT_KERNEL and not conn.poll(0.05):
+            _load_kernel()       # idle, after a striped read that had to leave its check to the parent
         try:
             msg = conn.recv_bytes()
         except (EOFError, OSError):
@@ -668,16 +665,33 @@ def _decode_prophesee(encoding: str):
     return decode
 
 
+_WANT_KERNEL: list = []     # [True]: a striped read here had no batch check kernel
+
+
+def _load_kernel() -> None:
+    """Load the batch check's numba kernel (:func:`neuromap.events.io._lend.warm`), once."""
+    from neuromap.events.io import _lend
+
+    _WANT_KERNEL.clear()
+    try:
+        _lend.warm()
+    except Exception:     # pragma: no cover - then the parent checks every batch
+        pass
+
+
 def _batch_check(slots, rec, check):
     """A function that runs :func:`~neuromap.events.io._lend.check_batch` (W, H, max_gap =
     ``check``) on an :class:`InSlot` of records laid out as EVENT_DTYPE, and notes that it passed;
     None without ``check``, for another layout, or while this process has not loaded the check's
     numba kernel (the zygote loads it once it is idle, :func:`zygote_main`, so later workers have
-    it from the fork)."""
+    it from the fork; a worker forked before loads it itself once idle)."""
     from neuromap.events.io._lend import check_batch, kernel_ready, lendable
 
-    if not check or not lendable(rec, ("t", "x", "y", "p")) or not kernel_ready():
-        return None      # (the parent checks the batches; a worker does not import numba mid-read)
+    if not check or not lendable(rec, ("t", "x", "y", "p")):
+        return None
+    if not kernel_ready():   # the parent checks the batches: a worker does not import numba mid-read,
+        _WANT_KERNEL.append(True)    # it loads the kernel once idle (serve)
+        return None
     W, H, gap = check
 
     def run(item: "InSlot") -> None:

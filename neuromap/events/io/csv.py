@@ -165,9 +165,8 @@ def _fast_chunks(path: Path, n: int, skip_rows: int, state: dict):
     :func:`_parse_kernel`; returns True at the end of the file, False at the first row it does not
     read (``state["rows"]`` says how many data rows it yielded) or when the header is not
     ``t,x,y,p`` (then it reads nothing). A block is parsed in two halves at once (split after the
-    first line end past its middle; :data:`SPLIT_MIN_BYTES`), the rows of the second taken only
-    when the first was read to its end, so the rows and the row it stops at are the ones one pass
-    gives."""
+    first line end past its middle; :data:`SPLIT_MIN_BYTES`), the second's rows taken only when the
+    first was read to its end: the rows, and the row it stops at, are those of one pass."""
     from concurrent.futures import ThreadPoolExecutor
 
     with open(path, "rb") as f:
