@@ -156,8 +156,8 @@ class _Worker:
                     raise UserError("cannot start a decoder process (the decoder zygote does not answer; "
                                     "are aedat and expelliarmus importable?)") from None
         self.owner = os.getpid()
-        #: slots handed on as chunks (:class:`Batch`): slot -> weak reference to the array every
-        #: view of it hangs from; acknowledged to the worker once that array is gone
+        #: slots handed on as chunks (:class:`Batch`): slot -> weak reference to the array all its
+        #: views hang from; acknowledged to the worker once that array is gone
         self.lent: dict = {}
         started += 1
 
@@ -291,7 +291,8 @@ def _request(w: _Worker, req: dict, source, label: str) -> None:
 
 def _replies(w: _Worker, source, label: str, peers=()) -> Iterator[Union[dict, np.ndarray, tuple, Batch]]:
     """The replies of ``w`` to its request, to their end (:func:`stream`); ``peers``: the list of
-    workers whose lent slots are given back meanwhile (one striped read's; ``w`` leaves it at its end)."""
+    workers whose lent slots are given back meanwhile (one striped read's; ``w`` leaves it at its end).
+    A worker whose end says ``no_kernel`` is not kept (a new fork has the batch check, ``_worker``)."""
     done = False
     try:
         while not done:
@@ -354,7 +355,7 @@ def _replies(w: _Worker, source, label: str, peers=()) -> Iterator[Union[dict, n
                     elif tag == b"J":
                         msg = json.loads(bytes(payload).decode())
                         if msg.get("end") or "error" in msg or "user_error" in msg:
-                            done = True  # the worker is idle again, whatever the consumer does now
+                            done = not msg.get("no_kernel")  # idle again, whatever the consumer does now
                         items.append(msg)
                     else:
                         raise ValueError(f"unknown record {tag!r}")
@@ -362,8 +363,7 @@ def _replies(w: _Worker, source, label: str, peers=()) -> Iterator[Union[dict, n
                 raise UserError(f"{source}: internal: unreadable message from the decoder ({exc})") from None
             for item in items:
                 if isinstance(item, tuple) and len(item) == 2 and isinstance(item[0], Batch):
-                    batch, slot = item
-                    del item
+                    batch, slot = item      # (the Batch's drop() lets go of the slot, not this tuple)
                     _give_back(peers or (w,), None, source, label)
                     batch.can_lend = len(w.lent) < MAX_LENT
                     yield batch         # cols valid until the consumer asks for the next item

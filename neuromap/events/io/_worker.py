@@ -172,8 +172,6 @@ def serve(conn, shm_fd=None) -> None:
         os.close(shm_fd)
     slots = Slots(conn, shm) if shm is not None else None
     while True:
-        if _WANT_KERNEL and not conn.poll(0.05):
-            _load_kernel()       # idle, after a striped read that had to leave its check to the parent
         try:
             msg = conn.recv_bytes()
         except (EOFError, OSError):
@@ -234,7 +232,10 @@ def serve(conn, shm_fd=None) -> None:
                     out.add(b"C", memoryview(item.view(np.uint8)))
             if filler is not None:
                 filler.flush()
-            out.add(b"J", b'{"end": true}')
+            # a striped read that had to leave its batch check to the parent says so: the parent
+            # then stops this worker instead of keeping it (later forks of the zygote have it)
+            out.add(b"J", b'{"end": true, "no_kernel": true}' if _NO_KERNEL else b'{"end": true}')
+            _NO_KERNEL.clear()
             out.flush()
         except (KeyboardInterrupt, SystemExit):
             return
@@ -665,14 +666,13 @@ def _decode_prophesee(encoding: str):
     return decode
 
 
-_WANT_KERNEL: list = []     # [True]: a striped read here had no batch check kernel
+_NO_KERNEL: list = []     # [True]: the striped read being served has no batch check kernel
 
 
 def _load_kernel() -> None:
     """Load the batch check's numba kernel (:func:`neuromap.events.io._lend.warm`), once."""
     from neuromap.events.io import _lend
 
-    _WANT_KERNEL.clear()
     try:
         _lend.warm()
     except Exception:     # pragma: no cover - then the parent checks every batch
@@ -684,13 +684,13 @@ def _batch_check(slots, rec, check):
     ``check``) on an :class:`InSlot` of records laid out as EVENT_DTYPE, and notes that it passed;
     None without ``check``, for another layout, or while this process has not loaded the check's
     numba kernel (the zygote loads it once it is idle, :func:`zygote_main`, so later workers have
-    it from the fork; a worker forked before loads it itself once idle)."""
+    it from the fork; one forked before is not kept for reuse after such a read)."""
     from neuromap.events.io._lend import check_batch, kernel_ready, lendable
 
     if not check or not lendable(rec, ("t", "x", "y", "p")):
         return None
-    if not kernel_ready():   # the parent checks the batches: a worker does not import numba mid-read,
-        _WANT_KERNEL.append(True)    # it loads the kernel once idle (serve)
+    if not kernel_ready():   # the parent checks the batches (a worker does not import numba mid-read)
+        _NO_KERNEL.append(True)
         return None
     W, H, gap = check
 
