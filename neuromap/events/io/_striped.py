@@ -110,12 +110,13 @@ def striped(kind: str, path, chunk_events: int, size: int, *, source: str, label
                     if item["stripe"] != j:
                         raise UserError(f"{source}: internal: the {label} decoders' stripes came out of order")
                     break
-                t = _times(item)
-                if t is not None and len(t):
-                    if base:
-                        t += base
-                    last_t = int(t[-1])
-                del t
+                if wraps32:             # (only DAT needs the timestamps here)
+                    t = _times(item)
+                    if t is not None and len(t):
+                        if base:
+                            t += base
+                        last_t = int(t[-1])
+                    del t
                 yield item
                 del item
             else:

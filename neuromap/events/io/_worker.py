@@ -604,6 +604,9 @@ def _decode_prophesee(encoding: str):
         if _Wizard is None:
             raise RuntimeError("the 'expelliarmus' package is not installed (pip install expelliarmus)")
         wizard = _Wizard(encoding=encoding, fpath=path, chunk_size=int(chunk), buff_size=EXPELLIARMUS_BUFFER)
+        # read_chunk() stops without a word when the C decoder reports an error
+        stopped = ValueError(f"the {encoding.upper()} decoder stopped before the end of the file "
+                             f"(unknown event type or damaged data)")
         reader = _expelliarmus_reader(encoding) if slots is not None else None
         if reader is None:
             if stripes is not None:
@@ -638,9 +641,7 @@ def _decode_prophesee(encoding: str):
                     if info.dim <= 0 or status != 0 or info.dim > want:
                         slots.give_back(slot)
                         if status != 0 or not info.finished:
-                            # read_chunk() stops without a word when the C decoder reports an error
-                            raise ValueError(f"the {encoding.upper()} decoder stopped before the end of the "
-                                             f"file (unknown event type or damaged data)")
+                            raise stopped
                         return
                     done += info.dim
                     yield InSlot(slot, info.dim, rec, ("t", "x", "y", "p"))
@@ -658,9 +659,7 @@ def _decode_prophesee(encoding: str):
                     os.close(fd)
             return
         if not wizard.cargo.events_info.finished:
-            # read_chunk() stops without a word when the C decoder reports an error
-            raise ValueError(f"the {encoding.upper()} decoder stopped before the end of the file "
-                             f"(unknown event type or damaged data)")
+            raise stopped
 
     decode.direct = True
     return decode
