@@ -386,6 +386,66 @@ def test_non_numeric_and_missing_csv_values(tmp_path, capsys):
     assert str(c) in _err(io.read_recording, c)
 
 
+@pytest.mark.parametrize("chunk", (1, 2, 1000))
+@pytest.mark.parametrize("rows, line", [
+    ("5,6,7,1,0\n10,11,12,0,1\n", 3),           # every row one field too many: pandas shifted them
+    ("5,6,7,1,0\n10,11,12,0\n", 3),             # only the first
+    ("5,6,7,1\n# note\n10,11,12,0,1\n", 5),     # a later one, after a comment line
+])
+def test_csv_rows_longer_than_the_header_are_refused_naming_the_line(tmp_path, chunk, rows, line):
+    """pandas takes the first column of a file whose first rows are longer than its header as the
+    index, and every value then lands one column to the left (t = x, ...): such a file must be
+    refused, naming the line, whichever reader meets the row and whatever the chunk."""
+    c = tmp_path / "long.csv"
+    c.write_text("# sensor_size=64,48\nt,x,y,p\n" + rows)
+    with pytest.raises(UserError, match=rf"Expected 4 fields in line {line}, saw 5"):
+        list(io.iter_chunks(c, chunk_events=chunk))
+
+
+_CSV_ROW = st.sampled_from(("plain", "plain", "plain", "trail", "spaced", "quoted", "comment", "blank", "long"))
+
+
+@settings(max_examples=150, deadline=None)
+@given(kinds=st.lists(_CSV_ROW, min_size=1, max_size=12), chunk=st.sampled_from((1, 2, 3, 1000)),
+       block=st.integers(1, 64), extra=st.sampled_from(("0", "1", "9", '"a,b"')))
+def test_csv_long_rows_are_refused_wherever_they_are(tmp_path_factory, kinds, chunk, block, extra):
+    """Any mix of rows pandas reads (spaces, quotes, trailing commas, comment and blank lines)
+    with or without rows one field longer than the header: the events of the rows, or the error
+    naming the first long row's line, for any chunk and scan block."""
+    from neuromap.events.io import _csv_pandas
+
+    lines, want, first_long = ["# sensor_size=64,48", "t,x,y,p"], [], None
+    for i, kind in enumerate(kinds):
+        t, x, y, p = 10 * i, i % 64, (3 * i) % 48, i % 2
+        row = {"plain": f"{t},{x},{y},{p}", "trail": f"{t},{x},{y},{p},", "spaced": f"{t}, {x}, {y}, {p}",
+               "quoted": f'"{t}",{x},"{y}",{p}', "comment": "# a note, with, commas", "blank": "",
+               "long": f"{t},{x},{y},{p},{extra}"}[kind]
+        lines.append(row)
+        if kind == "long" and first_long is None:
+            first_long = len(lines)
+        if kind not in ("comment", "blank", "long"):
+            want.append((t, x, y, p))
+    c = tmp_path_factory.mktemp("csvlong") / "r.csv"
+    c.write_text("\n".join(lines) + "\n")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(_csv_pandas, "SCAN_BLOCK", block)
+        if first_long is not None:
+            with pytest.raises(UserError, match=rf"Expected 4 fields in line {first_long}, saw 5"):
+                list(io.iter_chunks(c, chunk_events=chunk, allow_empty=True))
+            return
+        got = [tuple(int(v) for v in e) for ch in io.iter_chunks(c, chunk_events=chunk, allow_empty=True) for e in ch]
+    assert got == want
+
+
+@pytest.mark.parametrize("chunk", (1, 1000))
+def test_csv_trailing_comma_is_no_field(tmp_path, chunk):
+    plain, comma = tmp_path / "plain.csv", tmp_path / "comma.csv"
+    plain.write_text("# sensor_size=64,48\nt,x,y,p\n5,6,7,1\n10,11,12,0\n")
+    comma.write_text("# sensor_size=64,48\nt,x,y,p\n5,6,7,1,\n10,11,12,0,\n")
+    np.testing.assert_array_equal(np.concatenate(list(io.iter_chunks(comma, chunk_events=chunk))),
+                                  np.concatenate(list(io.iter_chunks(plain, chunk_events=chunk))))
+
+
 def _npz(tmp_path, name, t, x, y, p, sensor=SENSOR, **extra):
     f = tmp_path / name
     np.savez(f, t=np.asarray(t), x=np.asarray(x), y=np.asarray(y), p=np.asarray(p), sensor_size=sensor, **extra)

@@ -16,8 +16,8 @@ the events are the same whichever reads them and errors name the row:
    reader takes 75 (4 M events, this project's 2-core machine, by CPU time).
 2. pyarrow's streaming CSV reader (``pyarrow.csv.open_csv``, 16 MB blocks, int64 columns packed
    and validated by the registry in one pass): other column orders and extra columns.
-3. pandas' C parser, ``chunksize`` rows at a time: comment lines after the first, spaces, floats,
-   empty values, extra quoting; its messages name the row.
+3. pandas' C parser, ``chunksize`` rows at a time (:mod:`neuromap.events.io._csv_pandas`): comment
+   lines after the first, spaces, floats, empty values, extra quoting; its messages name the row.
 """
 from __future__ import annotations
 
@@ -30,7 +30,8 @@ import pandas as pd
 
 from neuromap.errors import UserError
 from neuromap.events import CELEX5_SENSOR, EVENT_DTYPE, Recording
-from neuromap.events.io import ChunkPool, Format, Source, register, to_events
+from neuromap.events.io import ChunkPool, Format, Source, register
+from neuromap.events.io._csv_pandas import pandas_chunks as _pandas_chunks
 
 _META = re.compile(r"#\s*sensor_size=(\d+),(\d+)(?:\s+duration_us=(\d+))?(?:\s+events=(\d+))?")
 FIELDS = ("t", "x", "y", "p")
@@ -57,14 +58,6 @@ def _first_line(path: Path) -> str:
         return raw.decode("utf-8").lstrip("\ufeff")
     except UnicodeDecodeError:
         raise UserError(f"{path}: not a UTF-8 text CSV file") from None
-
-
-def _reader(path: Path, n: int):
-    try:
-        return pd.read_csv(path, comment="#", skipinitialspace=True, chunksize=n, encoding="utf-8",
-                           engine="c", low_memory=False)
-    except pd.errors.EmptyDataError:
-        raise UserError(f"{path}: empty CSV file (expected header t,x,y,p)") from None
 
 
 #: pyarrow's CSV reader block (bytes): about 1 M rows of neuromap's CSV.
@@ -311,51 +304,6 @@ def _chunks(path: Path, n: int, skip_rows: int = 0):
     except _Fallback:
         pass
     yield from _pandas_chunks(path, n, skip=state["rows"])
-
-
-def _pandas_chunks(path: Path, n: int, skip: int = 0):
-    row = 0
-    try:
-        reader = _reader(path, n)
-        with reader:
-            for df in reader:
-                df.columns = [str(c).strip().lstrip("\ufeff") for c in df.columns]
-                if row == 0:
-                    missing = [c for c in FIELDS if c not in df.columns]
-                    if missing:
-                        got = ",".join(df.columns[:6])
-                        raise UserError(f"{path}: CSV header must name columns t,x,y,p "
-                                        f"(missing {','.join(missing)}; got {got})")
-                cols = []
-                for c in FIELDS:
-                    col = df[c]
-                    if col.dtype.kind not in "biuf":
-                        num = pd.to_numeric(col, errors="coerce")
-                        bad = num.isna().to_numpy()
-                        if bad.any():
-                            i = int(np.argmax(bad))
-                            v = col.iloc[i]
-                            what = "missing value" if pd.isna(v) else f"non-numeric value {str(v)[:40]!r}"
-                            raise UserError(f"{path}: {what} in column {c} at data row {row + i + 1}")
-                        col = num
-                    a = col.to_numpy()
-                    if a.dtype.kind == "f":
-                        bad = ~np.isfinite(a) | (np.abs(np.nan_to_num(a)) > 2.0 ** 62)
-                        if bad.any():
-                            i = int(np.argmax(bad))
-                            what = "missing value" if np.isnan(a[i]) else f"value {a[i]!r} out of range"
-                            raise UserError(f"{path}: {what} in column {c} at data row {row + i + 1}")
-                    elif a.dtype.kind == "u" and a.size and int(a.max()) > 2 ** 62:
-                        raise UserError(f"{path}: value out of range in column {c}")
-                    cols.append(a)
-                if row + len(df) > skip:
-                    k = max(skip - row, 0)
-                    yield to_events(*(a[k:] for a in cols), source=f"{path} (rows {row + k + 1}..{row + len(df)})")
-                row += len(df)
-    except pd.errors.EmptyDataError:
-        raise UserError(f"{path}: empty CSV file (expected header t,x,y,p)") from None
-    except (pd.errors.ParserError, UnicodeDecodeError) as exc:
-        raise UserError(f"{path}: malformed CSV ({str(exc).strip().splitlines()[0][:160]})") from None
 
 
 def open_csv(path: Path) -> Source:
