@@ -247,6 +247,8 @@ def test_report_tables_and_figures(tmp_path):
     assert ar.energy_per_frame_j.iloc[1] == pytest.approx(2.16e-9)          # the paper's 2-3 nJ reading
     assert ar.energy_per_frame_j.iloc[3] < ar.energy_per_frame_j.iloc[2]     # this run < every gate toggling
     assert sorted(t["vs_noise"].noise_hz.unique()) == [0.0, 5.0]
+    # runs named from the folder that holds them, not by where that folder is (the report's table)
+    assert set(t["vs_noise"].run) == {Path(r).name for r in runs} and str(tmp_path) not in t["vs_noise"].to_csv()
     for f, args in ((plot_breakdown, (runs[0],)), (plot_andpool_range, (runs[0],)), (plot_energy_vs_noise, (runs,))):
         out = tmp_path / f"{f.__name__}.png"
         f(*args, path=out)

@@ -153,7 +153,11 @@ def noise_level(run_dir) -> float | None:
 
 
 def energy_vs_noise_table(run_dirs, noise_levels=None, profiles=SNN_PROFILES, *, include_static: bool = False):
-    """Energy per leg movement for several runs that differ in DVS noise (one row per run x profile)."""
+    """Energy per leg movement for several runs that differ in DVS noise (one row per run x profile).
+    ``run``: each run directory relative to the folder that holds them all, so that the table (and
+    the report it goes into) does not depend on where the runs were made."""
+    import os
+
     import pandas as pd
 
     from neuromap.energy.counters import collect
@@ -163,15 +167,19 @@ def energy_vs_noise_table(run_dirs, noise_levels=None, profiles=SNN_PROFILES, *,
         noise_levels = [noise_level(r) for r in run_dirs]
     if len(noise_levels) != len(run_dirs):
         raise UserError("energy vs noise: one noise level per run directory")
+    absolute = [os.path.abspath(r) for r in run_dirs]
+    base = os.path.commonpath(absolute) if len(absolute) > 1 else os.path.dirname(absolute[0]) if absolute else ""
+    if len(absolute) > 1 and base in absolute:
+        base = os.path.dirname(base)
     rows = []
-    for r, nz in zip(run_dirs, noise_levels):
+    for r, a, nz in zip(run_dirs, absolute, noise_levels):
         if nz is None:
             raise UserError(f"{r}: no noise level recorded (summary.json 'noise_hz' or the recording's truth params)")
         c = collect(r)
         for p in profiles:
             e = account(c, p, include_static=include_static)
             s = e.summary("movement") or e.summary("frame")
-            rows.append({"run_dir": str(r), "noise_hz": nz, "profile": e.profile.name,
+            rows.append({"run": Path(os.path.relpath(a, base)).as_posix(), "noise_hz": nz, "profile": e.profile.name,
                          "scope": "movement" if c.movements else "frame", "events": c.total("events"),
                          "input_spikes": c.total("input_spikes"), "output_spikes": c.total("output_spikes"),
                          **{k: v for k, v in s.items()}})
