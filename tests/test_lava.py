@@ -209,8 +209,6 @@ def test_bad_pool_realization_is_a_user_error():
 def test_pool_fast_path_equals_numpy(b, hb, wb8, density, seed):
     """The AndPool/OrPool models' packed fast path (W % 8 == 0) equals neuromap.pooling, ragged
     borders included."""
-    from neuromap.lava_net.procs import procs as P
-
     rng = np.random.default_rng(seed)
     H, W = hb * b + int(rng.integers(0, b)), 8 * wb8 * max(1, -(-b // 8))
     if W < b:
@@ -219,8 +217,8 @@ def test_pool_fast_path_equals_numpy(b, hb, wb8, density, seed):
     f[:b, :b] = True
 
     packed = np.packbits(f.reshape(-1))
-    assert np.array_equal(P.pool_packed(packed, H, W, b, True), pooling.andpool(f[None], b)[0])
-    assert np.array_equal(P.pool_packed(packed, H, W, b, False), pooling.orpool(f[None], b)[0])
+    assert np.array_equal(pooling.pool_packed(packed, H, W, b, True), pooling.andpool(f[None], b)[0])
+    assert np.array_equal(pooling.pool_packed(packed, H, W, b, False), pooling.orpool(f[None], b)[0])
 
 
 def _block_recording(T, seed, side=200, b=10):
@@ -283,7 +281,7 @@ def test_count_blocks_is_the_lit_count_of_each_block(b, h, w, extra, p, seed):
     """The k-of-b^2 pool models' block count (rows added whole, then strided columns, in a narrow
     unsigned type) equals the plain 4-D sum, for blocks up to 17 x 17 (289 > 255: the uint16 case)
     and images with rows and columns left over."""
-    from neuromap.lava_net.procs.procs import count_blocks
+    from neuromap.pooling import count_blocks
     rng = np.random.default_rng(seed)
     H, W = h * b + extra % b if b > 1 else h, w * b + extra % b if b > 1 else w
     img = (rng.random((H, W)) < p).astype(np.uint8)
@@ -298,7 +296,7 @@ def test_count_blocks_word_path_is_the_lit_count_of_each_block(b, H, W, p):
     """The word-wise path of ``count_blocks`` (even b <= 14, W a multiple of b and 8: rows added
     8 pixels per uint64, columns 2 per uint16) gives the plain 4-D sum's counts, in uint8, up to
     full blocks (b*b lit: the largest byte sums), with rows left over."""
-    from neuromap.lava_net.procs.procs import count_blocks
+    from neuromap.pooling import count_blocks
     rng = np.random.default_rng(b * 1000 + H + int(p * 100))
     img = (rng.random((H, W)) < p).astype(np.uint8)
     h, w = H // b, W // b

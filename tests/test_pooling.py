@@ -94,14 +94,11 @@ def test_bad_shape():
         andpool(np.ones(5, bool), 2)
 
 
-def test_numpy_fallback():
+def test_numpy_fallback(monkeypatch):
     img = np.random.default_rng(1).random((3, 25, 31)) < 0.9
-    saved = pooling._nb
-    pooling._nb = None
-    try:
+    with monkeypatch.context() as mp:
+        mp.setattr(pooling, "_kernels", lambda: None)
         a, o = andpool(img, 4), orpool(img, 4)
-    finally:
-        pooling._nb = saved
     np.testing.assert_array_equal(a, brute(img, 4, "and"))
     np.testing.assert_array_equal(o, brute(img, 4, "or"))
 
@@ -189,15 +186,12 @@ def test_k_of_b2_skips_nothing_it_should_count():
         assert got[0, 0] and not got[1, 0]
 
 
-def test_k_of_b2_numpy_fallback_and_paper_sizes():
+def test_k_of_b2_numpy_fallback_and_paper_sizes(monkeypatch):
     rng = np.random.default_rng(3)
     img = rng.random((3, 25, 31)) < 0.9
-    saved = pooling._nb
-    pooling._nb = None
-    try:
+    with monkeypatch.context() as mp:
+        mp.setattr(pooling, "_kernels", lambda: None)
         a = andpool(img, 4, 0.8)
-    finally:
-        pooling._nb = saved
     np.testing.assert_array_equal(a, brute_count(img, 4, 13))
     frames = np.zeros((4, 600, 600), bool)
     frames[1, 100:110, 250:260] = True
@@ -208,3 +202,15 @@ def test_k_of_b2_numpy_fallback_and_paper_sizes():
     i10 = andpool(frames, 10, 0.9)
     assert i10.shape == (4, 60, 60) and i10.sum() == 1 and i10[1, 10, 25]
     assert not andpool(frames, 10).any()
+
+
+@settings(**SETTINGS)
+@given(images())
+def test_rows_first_numpy_form_matches_definition(case):
+    """:func:`neuromap.pooling.pool_rows_first` (Lava's pool models, unpacked images) is the
+    Andpool / Orpool of the definition, ragged borders included."""
+    img, b = case
+    for one in img.reshape((int(np.prod(img.shape[:-2])),) + img.shape[-2:]):
+        u8 = one.view(np.uint8)
+        np.testing.assert_array_equal(pooling.pool_rows_first(u8, b, True), brute(one, b, "and"))
+        np.testing.assert_array_equal(pooling.pool_rows_first(u8, b, False), brute(one, b, "or"))

@@ -126,6 +126,7 @@ from lava.proc.lif.models import AbstractPyLifModelFixed, AbstractPyLifModelFloa
 from lava.proc.lif.process import LIF, LearningLIF
 
 from neuromap.loihi.cond_fixed import CondFixedParams, cond_step
+from neuromap.pooling import count_blocks, pool_packed, pool_rows_first
 from neuromap.snn.model import Alg1Params, CondLIFParams, alg1_update, neuron_step
 
 
@@ -532,61 +533,6 @@ class OrPool(_BlockPool):
     """Block-wise OR (max-pool) of a binary image; see the module docstring."""
 
 
-def pool_packed(x, H: int, W: int, b: int, all_: bool = True) -> np.ndarray:
-    """Andpool (``all_``) or Orpool of a packed binary image (``np.packbits`` of (H, W), W % 8 == 0):
-    AND/OR the b image rows of each block row on the packed bytes (8 pixels per operation), unpack
-    only those (H/b x W bits), then the b columns of each block as b strided ANDs/ORs. The pool
-    models' fast path: measured ~3-4x faster than unpacking the whole image (600x600, b = 10:
-    ~0.15 ms instead of ~0.5 ms per frame); the same result as :mod:`neuromap.pooling` (tested)."""
-    h, w = H // b, W // b
-    op = np.bitwise_and if all_ else np.bitwise_or
-    r = np.asarray(x, dtype=np.uint8)[: h * b * W // 8].reshape(h, b, W // 8)
-    acc = op(r[:, 0], r[:, 1]) if b > 1 else r[:, 0].copy()
-    for i in range(2, b):
-        op(acc, r[:, i], out=acc)
-    bits = np.unpackbits(acc, axis=1, count=W)[:, : w * b].reshape(h * w, b)
-    out = bits[:, 0].copy()
-    for i in range(1, b):
-        op(out, bits[:, i], out=out)
-    return out.astype(bool).reshape(h, w)
-
-
-def count_blocks(img, b: int) -> np.ndarray:
-    """Lit pixels per b x b block of a 0/1 uint8 image (H, W): the b rows of each block row added
-    as whole rows, then the b columns of each block as b strided adds, in the narrowest unsigned
-    type that holds b*b. The k-of-b*b pool models' path: measured ~0.06 ms per 600x600 frame
-    (b = 10) against ~0.7 ms for one ``sum(axis=(1, 3))`` over the 4-D view (the same counts;
-    tested against :mod:`neuromap.pooling`).
-
-    Fast path (even b <= 14, W a multiple of b and of 8, a C-contiguous image; the 600x600 ROI
-    with b = 10): the rows are added as ``uint64`` words, 8 pixels per add (each byte's sum is at
-    most b, so no carry crosses a byte), and the columns as ``uint16`` pairs of pixels (each byte's
-    sum at most b*b/2), whose two bytes are added last: the same counts, measured 0.033 ms instead
-    of 0.053-0.062 ms per 600x600 frame (CPU time, b = 10, alone; inside a loaded Lava worker the
-    difference was smaller)."""
-    H, W = img.shape
-    h, w = H // b, W // b
-    if b % 2 == 0 and b * b <= 255 and W == w * b and W % 8 == 0 and img.dtype == np.uint8 \
-            and img.flags.c_contiguous:
-        rows = np.add.reduce(img[: h * b].reshape(h, b, W).view(np.uint64), axis=1)  # (h, W/8) words
-        pairs = rows.view(np.uint16).reshape(h * w, b // 2)    # each uint16: two pixel columns' sums
-        s = pairs[:, 0] + pairs[:, 1] if b > 2 else pairs[:, 0].copy()
-        for i in range(2, b // 2):
-            s += pairs[:, i]
-        two = s.view(np.uint8).reshape(h * w, 2)
-        return (two[:, 0] + two[:, 1]).reshape(h, w)
-    dt = np.uint8 if b * b <= 255 else np.uint16 if b * b <= 65535 else np.uint32
-    r = img[: h * b, : w * b].reshape(h, b, w * b)
-    acc = r[:, 0].astype(dt)
-    for i in range(1, b):
-        acc += r[:, i]
-    cols = acc.reshape(h * w, b)
-    out = cols[:, 0].copy()
-    for i in range(1, b):
-        out += cols[:, i]
-    return out.reshape(h, w)
-
-
 class _AbstractPoolModel(_RecordingModel, PyLoihiProcessModel):
     s_in: PyInPort = LavaPyType(PyInPort.VEC_DENSE, np.uint8, precision=8)
     s_out: PyOutPort = LavaPyType(PyOutPort.VEC_DENSE, bool, precision=1)
@@ -627,11 +573,7 @@ class _AbstractPoolModel(_RecordingModel, PyLoihiProcessModel):
             img = np.unpackbits(np.asarray(x, dtype=np.uint8), count=self._H * self._W).reshape(self._H, self._W)
         else:
             img = (np.asarray(x).reshape(self._H, self._W) != 0).view(np.uint8)
-        h, w = self._H // b, self._W // b
-        red = np.logical_and.reduce if self._all else np.logical_or.reduce
-        # rows of each block first, then columns: ~5x faster than .all(axis=(1, 3)) on 600x600
-        rows = red(img[: h * b, : w * b].reshape(h, b, w * b), axis=1)
-        out = red(rows.reshape(h, w, b), axis=2).astype(bool)
+        out = pool_rows_first(img, b, self._all)
         return out.reshape(-1) if self._flat else out
 
 
