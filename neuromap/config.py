@@ -16,6 +16,9 @@ from neuromap.data import data_file
 from neuromap.errors import UserError
 from neuromap.toml_io import dumps_toml, load_toml
 
+#: The hexapod's legs: one output neuron each (paper Sec. III-B).
+N_LEGS = 6
+
 
 @dataclass(frozen=True)
 class ModelConfig:
@@ -143,6 +146,9 @@ def _validated(cfg: ModelConfig, source: str) -> ModelConfig:
               "max_loops", "converged_loops"):
         if getattr(cfg, k) < 1:
             bad(f"{k} must be >= 1, got {getattr(cfg, k)}")
+    if cfg.n_neurons != N_LEGS:
+        bad(f"n_neurons must be {N_LEGS}: each output neuron drives one leg of the hexapod (paper Sec. III-B), "
+            f"and the student, the leg labels and the gait scores read them so; got {cfg.n_neurons}")
     if not 0.0 < cfg.and_fraction <= 1.0:
         bad(f"and_fraction must be in (0, 1] (1 = the paper's AND of all b^2 pixels), got {cfg.and_fraction}")
     if not cfg.v_rest < cfg.v_thresh < cfg.v_exc:

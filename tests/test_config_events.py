@@ -35,7 +35,12 @@ def test_trained_model_round_trips_through_toml(tmp_path):
                                      ({"roi": [0, 0, 605, 600]}, "multiple"),
                                      ({"bogus": 1}, "unknown key"),
                                      ({"dt": "fast"}, "finite number"),
-                                     ({"reset_conductance": 1}, "reset_conductance must be true or false")])
+                                     ({"reset_conductance": 1}, "reset_conductance must be true or false"),
+                                     # one output neuron per leg: the student, labels and scores read six
+                                     ({"n_neurons": 3, "prior_means": [0.0] * 3, "prior_widths": [1.0] * 3},
+                                      "n_neurons must be 6: each output neuron drives one leg"),
+                                     ({"n_neurons": 12, "prior_means": [0.0] * 12, "prior_widths": [1.0] * 12},
+                                      "n_neurons must be 6")])
 def test_bad_model_values_are_refused(bad, msg):
     with pytest.raises(UserError, match=msg):
         model_from_dict({**load_model().to_dict(), **bad})

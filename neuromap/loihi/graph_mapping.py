@@ -32,6 +32,7 @@ from neuromap.errors import UserError
 from neuromap.loihi.mapping import DECAY_UNITY, LOIHI1, SHIFT
 
 VTH_MAX = 2 ** LOIHI1["threshold_bits"] - 1
+WEIGHT_EXP_MAX = LOIHI1["weight_exp_max"]
 STATE_MAX = 2 ** (LOIHI1["state_bits"] - 1) - 1
 
 
@@ -112,7 +113,8 @@ def map_population(p, form, projs: list) -> PopMapping:
         big = float(np.max(np.abs(np.rint(x / step) * step), initial=0.0))
         if big > limit:
             e = int(math.ceil(math.log2(big / limit)))
-            notes.append(f"{key}: weight_exp {e} (weights beyond 8 bits even at threshold 1)")
+            notes.append(f"{key}: weight_exp {e} (weights beyond 8 bits even at threshold 1)"
+                         + (f"; beyond Loihi's largest, {WEIGHT_EXP_MAX}: lava-fixed cannot run it" if e > WEIGHT_EXP_MAX else ""))
         m = np.rint(x / (step * 2 ** e)) * step
         m = np.clip(m, -256 if mixed else 0 if np.all(w >= 0) else -255, limit).astype(np.int32)
         nz = w != 0
@@ -136,6 +138,22 @@ def map_population(p, form, projs: list) -> PopMapping:
 
 
 SHIFT_UNIT = 2 ** SHIFT  # 64: Loihi MSB-aligns a_in and vth by 6 bits
+
+
+def check_loihi_weights(maps: dict) -> None:
+    """UserError unless every weight exponent of the mapping ``maps`` (:func:`map_network`) is one
+    Loihi has (at most ``WEIGHT_EXP_MAX``). Why: a larger one is only a number to Lava's CPU
+    simulator; on the chip it does not exist, and the weights it would scale are so far above
+    the threshold that the 24-bit current wraps (measured: an imported net at 10^5 x threshold,
+    weight_exp 10, gave 155 spikes where the float model gives 331)."""
+    for name, m in maps.items():
+        for key, (w, e) in m.weights.items():
+            if e > WEIGHT_EXP_MAX:
+                top = float(np.max(np.abs(w))) * 2.0 ** e / m.scale
+                raise UserError(f"node {name!r}: the weights of {key} reach {top:.3g} times its threshold and "
+                                f"need weight_exp {e}; Loihi's largest is "
+                                f"{WEIGHT_EXP_MAX} (8-bit mantissas x 2^-8..2^7), so lava-fixed cannot run this "
+                                f"network (scale its weights down or raise its thresholds)")
 
 
 def map_network(net) -> dict:

@@ -68,6 +68,7 @@ LOIHI1 = {
     "fan_in_axons_per_core": 4096,       # input axons per core: NengoLoihi MAX_IN_AXONS (Intel's Loihi backend)
     "fan_out_axons_per_core": 4096,      # output axons per core: NengoLoihi MAX_OUT_AXONS
     "weight_mantissa_bits": 8,           # Loihi synapse weight: up to 8-bit mantissa (+ sign) x 2^weight_exp (Lava Dense/weightutils)
+    "weight_exp_max": 7,                 # weight exponent -8..7 (brian2-loihi LoihiSynapses: check_range_and_int(w_exp, low=-8, high=7))
     "decay_bits": 12,                    # du, dv: 12-bit (Lava PyLifModelBitAcc)
     "state_bits": 24,                    # u, v: 24-bit signed (Lava PyLifModelBitAcc)
     "threshold_bits": 17,                # vth: 17-bit unsigned mantissa, << 6 (Lava PyLifModelBitAcc)

@@ -31,9 +31,10 @@ def _spec(net: Network, fixed: bool) -> dict:
     depth = net.depth()
     pops, projs = [], []
     if fixed:
-        from neuromap.loihi.graph_mapping import map_network, proj_key
+        from neuromap.loihi.graph_mapping import check_loihi_weights, map_network, proj_key
 
         maps = map_network(net)
+        check_loihi_weights(maps)
     for p in net.populations:
         f = lava_form(p, net.dt)
         d = {"name": p.name, "n": p.n, "depth": depth[p.name], "refractory": p.refractory_steps,

@@ -62,9 +62,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from neuromap.config import N_LEGS
 from neuromap.errors import UserError
-
-N_LEGS = 6
 
 
 @dataclass
