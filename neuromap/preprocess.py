@@ -41,6 +41,12 @@ class Preprocessed:
     def n_frames(self) -> int:
         return len(self.i10)
 
+    def config(self, cfg: ModelConfig) -> ModelConfig:
+        """``cfg`` as these frames were made with it: this ROI, and the Andpool block (and the ROI
+        side, the I_body pooling) an auto ROI chose, which every output of the run must record
+        (the summary, ``roi_frames.npz``, the energy counts read them)."""
+        return cfg.replace(roi=tuple(int(v) for v in self.roi), **self.pooling)
+
     @property
     def flat(self) -> np.ndarray:
         """I10 frames as (T, N) bool, the SNN's input spikes."""
@@ -214,7 +220,7 @@ def preprocess(rec: Recording, cfg: ModelConfig, roi=None, *, progress=None) -> 
 
         roi, pooling = auto_window(activity_map(rec.events, rec.sensor_size, int(round(cfg.dt * 1e6))),
                                    rec.sensor_size, cfg)
-        cfg = cfg.replace(**pooling)
+        cfg = cfg.replace(roi=roi, **pooling)   # (the model's own ROI need not fit the block chosen here)
     pre = preprocess_chunks(_array_chunks(rec.events), rec.sensor_size, cfg, roi, duration_us=rec.duration_us,
                             progress=progress)
     pre.pooling = pooling
@@ -260,7 +266,7 @@ def preprocess_path(path, cfg: ModelConfig, roi=None, *, chunk_events: int = 1_0
             for chunk in st:
                 acc.add(chunk)
             roi, pooling = auto_window(acc.map, st.sensor_size, cfg)
-        cfg = cfg.replace(**pooling)
+        cfg = cfg.replace(roi=roi, **pooling)   # (the model's own ROI need not fit the block chosen here)
     with open_stream(path, chunk_events) as st:
         if roi_flag is not None and roi is not None:
             from neuromap.frames.roi import check_roi

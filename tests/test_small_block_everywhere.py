@@ -46,3 +46,25 @@ def test_brian2_lava_and_energy_at_an_andpool_block_of_4(small_robot, tmp_path):
     t = c["totals"]
     assert t["andpool_block_evals"] == 3600 * t["frames"]
     assert model["iterations_to_converge"] is not None
+
+
+def test_roi_auto_on_another_robot_records_the_block_it_used(small_robot, trained_model, demo_recordings, tmp_path):
+    """``imitate --roi auto`` with a model trained on another robot: the Andpool block and ROI the
+    new recording's auto ROI chose are what the run records (summary, roi_frames, the energy
+    counts), not the model's; and a model's own ROI that does not fit that block is no error.
+    (The default robot's model has b = 10 here, the small robot's b = 4.)"""
+    import numpy as np
+
+    d = small_robot
+    cases = (("small_on_default", d / "m", demo_recordings["tripod"]),
+             ("default_on_small", trained_model, d / "t.npz"))
+    for name, model, rec in cases:
+        out, e = tmp_path / name, tmp_path / f"{name}_energy"
+        assert main(["imitate", str(rec), "--model", str(model), "--out", str(out), "--roi", "auto"]) == 0
+        s = json.loads((out / "summary.json").read_text())
+        b, roi = s["and_block"], s["roi"]
+        assert roi[2] == roi[3] == 60 * b and s["and_threshold"] == int(np.ceil(0.9 * b * b - 1e-9)), (name, b, roi)
+        assert b == (10 if name == "small_on_default" else 4), (name, b)
+        assert main(["energy", str(out), "--profile", "loihi1", "--out", str(e)]) == 0
+        c = json.loads((e / "energy.json").read_text())["counters"]
+        assert c["block_inputs"] == b * b and c["roi"] == roi

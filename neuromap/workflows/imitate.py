@@ -56,6 +56,7 @@ def _imitate(recording, model_dir, out_dir, *, backend: str, roi, andpool) -> di
         from neuromap.errors import UserError
 
         raise UserError(f"region of interest {pre.roi} gives {pre.flat.shape[1]} inputs; the model has {n_in}")
+    cfg = pre.config(cfg)    # the ROI and (--roi auto) the Andpool block these frames were made with
     if net is not None:
         g = graph_backends.runner(backend)(pre.flat, net)
         run = graph.snn_run(g, net)

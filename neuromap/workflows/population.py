@@ -136,7 +136,7 @@ def train_robot(rob, seed: int, row: dict, *, train_loops: int = 1, config="hexa
     t1 = time.perf_counter()
     cfg = load_model(config)
     pre = preprocess(rec, cfg, "auto")
-    cfg = cfg.replace(roi=pre.roi, **pre.pooling)
+    cfg = pre.config(cfg)
     row.update(and_block=cfg.and_block, roi=",".join(str(v) for v in pre.roi))
     be = get_backend("numpy")
     res = train(pre, cfg, be, movements=truth.movements)

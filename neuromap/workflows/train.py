@@ -54,7 +54,7 @@ def _train(recording, out_dir, *, roi, backend, config, max_loops, progress, and
     truth = load_truth(recording)
     pre = preprocess_path(recording, cfg, roi_from_arg(roi, cfg.and_block),
                           roi_flag="--roi" if roi is not None else None)
-    cfg = cfg.replace(roi=pre.roi, **pre.pooling)
+    cfg = pre.config(cfg)
     be, form = backend_for(backend, recording, pre, cfg, andpool)
     res = train(pre, cfg, be, movements=None if truth is None else truth.movements,
                 max_loops=max_loops or cfg.max_loops, progress=progress, labels_source=labels)

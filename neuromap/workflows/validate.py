@@ -70,6 +70,7 @@ def _validate(recording, model_dir, out_dir, *, backends, roi, brian2_target, lo
                                roi_flag="--roi" if roi is not None else None)
     if frames.shape[1] != n_in:
         raise UserError(f"region of interest {pre.roi} gives {frames.shape[1]} inputs; the model has {n_in}")
+    cfg = pre.config(cfg)    # the ROI and (--roi auto) the Andpool block these frames were made with
     layers = {}
     from neuromap.snn.lava_pipeline import LAVA_BACKENDS, andpool_summary, backend_for, check_andpool
 
@@ -104,8 +105,8 @@ def _validate(recording, model_dir, out_dir, *, backends, roi, brian2_target, lo
             else:
                 r = be.run(frames, w, cfg, **kw)
             pools[name] = andpool_summary(be, form)
-        except DeadlinePassed:
-            raise
+        except (DeadlinePassed, UserError):   # (UserError: the input cannot run there, e.g. weights
+            raise                             # beyond Loihi's weight exponent: exit 2, not a crash)
         except Exception as exc:  # noqa: BLE001 - run the others, then fail listing every failure
             failures.append(f"validate: backend {name} failed: {type(exc).__name__}: {' '.join(str(exc).split())}")
             log(failures[-1])
