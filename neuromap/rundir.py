@@ -358,6 +358,10 @@ def read_run_dir(run_dir: str | Path) -> RunDir:
         na = net_act
         if np.any(na["neuron_updates_active"] > na["neurons"]) or np.any(na["spikes"] < spikes.sum(axis=1)):
             _bad(nap, "more active neurons than neurons, or fewer spikes than spikes.csv, in some frame")
+        if np.any(na["spikes"] > na["neurons"]) or np.any(na["neurons"] != (na["neurons"][:1] if n_frames else 0)) \
+                or np.any(na["neurons"] < n_neurons):
+            _bad(nap, f"'neurons' must be one network size, at least the {n_neurons} output neurons of "
+                      "summary.json, and no frame may hold more spikes than neurons")
     wu = _int(s, "weight_updates", sp, default=0) if phase == "train" else 0
     su = _int(s, "synapse_updates", sp, default=wu * n_inputs) if phase == "train" else 0
     return RunDir(path=run_dir, summary=s, phase=phase, dt=float(dt), n_frames=n_frames, frames_per_loop=per_loop,

@@ -49,8 +49,14 @@ Profiles name the Andpool they use: ``andpool = "cmos14nm"`` merges that profile
 ``"none"`` uses only the profile's own components (the ``paper`` profile prices one Andpool
 application per frame at its literal 2-3 nJ).
 
+Spikes: ``output_spikes`` are every neuron's spikes (each is a spike message routed on the chip);
+the ``io`` stage sends off the chip, to the student's CPG controller, only the output population's
+(``robot_spikes``): a profile's ``io`` component that names ``output_spikes`` is priced on
+``robot_spikes`` (the same count for the paper's one-population network; an imported network with
+hidden populations: :mod:`neuromap.energy.counters`), and its line says so.
+
 Scopes: per run, per frame (run / frames), per leg movement (run / ground-truth movements) and per
-gait cycle (run / (movements / n), each leg moving once per cycle).
+gait cycle (run / (movements / legs), each leg moving once per cycle).
 
 Public API
 ----------
@@ -68,6 +74,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from neuromap.energy.counters import Counters
+from neuromap.energy.derived import derived_counts, priced_counter
 from neuromap.energy.profile import GROUPS, AndpoolLogic, Component, Profile, Value, load_profile
 from neuromap.errors import UserError
 
@@ -121,48 +128,6 @@ def on_time(c: Counters, profile: Profile, power: str = "always-on") -> float:
     if profile.timing is None:
         raise UserError(f"{profile.path}: the power-gated scenario needs [timing] step_time (the chip's busy time per frame)")
     return profile.timing.step_time.typical
-
-
-def derived_counts(c: Counters, profile: Profile, power: str = "always-on") -> dict:
-    """Per-frame (typical, low, high) arrays of every counter a profile may price."""
-    out = {}
-    for k, arr in c.per_frame.items():
-        a = arr.astype(np.float64)
-        out[k] = (a, a, a)
-    m = profile.mapping
-    msgs = m.snn_cores * c.per_frame["input_spikes"].astype(np.float64)
-    out["input_messages"] = (msgs, msgs, msgs)
-    out["input_hops_ew"] = (m.hops_ew * msgs,) * 3
-    out["input_hops_ns"] = (m.hops_ns * msgs,) * 3
-    if profile.andpool_logic is not None:
-        lg = profile.andpool_logic
-        i0 = c.per_frame["i0_lit"].astype(np.float64)
-        i10 = c.per_frame["input_spikes"].astype(np.float64)
-        k = c.andpool_k
-        out["andpool_gate_toggles"] = tuple(lg.gate_toggles(i0, i10, c.block_inputs, w, k, c.n_blocks)
-                                            for w in ("typical", "low", "high"))
-        tr = c.n_blocks * lg.gates(c.block_inputs, k) * lg.transistors_per_gate
-        if power == "gated":
-            st = profile.timing.step_time if profile.timing is not None else None
-            if st is None:
-                raise UserError(f"{profile.path}: the power-gated scenario needs [timing] step_time")
-            ts = tuple(np.full(c.n_frames, tr * st.pick(w)) for w in ("typical", "low", "high"))
-        else:
-            ts = (np.full(c.n_frames, tr * c.dt),) * 3
-        out["andpool_transistor_seconds"] = ts
-    pixels = float(c.n_blocks * c.block_inputs)
-    out["bitmap_bits"] = (np.full(c.n_frames, pixels),) * 3
-    out["bitmap_bit_seconds"] = (np.full(c.n_frames, pixels * c.dt),) * 3   # it holds the frame being accumulated
-    ticks = 1.0 if m.timestep_s is None else c.dt / m.timestep_s
-    out["neuron_ticks"] = (np.full(c.n_frames, c.n_neurons * ticks),) * 3
-    if m.axons_per_core is not None:
-        parts = -(-c.n_inputs // m.axons_per_core)
-        i10 = c.per_frame["input_spikes"].astype(np.float64)
-        me = c.n_neurons * np.minimum(i10, parts) if parts > 1 else np.zeros(c.n_frames)
-        out["merge_events"] = (me,) * 3
-    else:
-        out["merge_events"] = (np.zeros(c.n_frames),) * 3
-    return out
 
 
 def _logic_components(lg: AndpoolLogic) -> list[Component]:
@@ -282,8 +247,9 @@ class Energy:
 
         c = self.counters
         d = {"frame": np.arange(c.n_frames), "time_s": np.round(np.arange(c.n_frames) * c.dt, 6)}
-        for k in ("events", "i0_lit", "input_spikes", "output_spikes", "neuron_updates_active"):
-            d[k] = c.per_frame[k]
+        for k in ("events", "i0_lit", "input_spikes", "output_spikes", "robot_spikes", "neuron_updates_active"):
+            if k in c.per_frame:
+                d[k] = c.per_frame[k]
         for g in GROUPS:
             arrs = [l.per_frame for l in self.lines if l.group == g and l.per_frame is not None]
             d[f"{g}_j"] = np.sum(arrs, axis=0) if arrs else np.zeros(c.n_frames)
@@ -365,8 +331,9 @@ def account(counters: Counters, profile: Profile | str, *, include_static: bool 
         comps += _logic_components(profile.andpool_logic)
     lines = []
     for comp in comps:
-        if comp.counter in counts:
-            typ, lo, hi = counts[comp.counter]
+        counter = priced_counter(c, comp)
+        if counter in counts:
+            typ, lo, hi = counts[counter]
             n, nl, nh = float(typ.sum()), float(lo.sum()), float(hi.sum())
             pf = typ * comp.energy.typical
         elif comp.counter in c.run_level:
@@ -375,18 +342,20 @@ def account(counters: Counters, profile: Profile | str, *, include_static: bool 
         else:
             raise UserError(f"{profile.path}: components.{comp.name}.counter: {comp.counter!r} needs the Andpool logic "
                             "model ([andpool_logic] or andpool = \"cmos14nm\")")
-        lines.append(Line(comp.name, comp.group, comp.counter, n, nl, nh, comp.energy.typical, comp.energy.low,
+        lines.append(Line(comp.name, comp.group, counter, n, nl, nh, comp.energy.typical, comp.energy.low,
                           comp.energy.high, comp.energy.source, pf))
     inc = (profile.static.include if profile.static is not None else False) if include_static is None else bool(include_static)
     notes = []
+    if "robot_spikes" in c.per_frame:
+        notes.append(f"network of {c.n_neurons} neurons: {c.total('output_spikes')} spikes on the chip, of which the "
+                     f"output population's ({c.n_output_neurons} neurons) {c.total('robot_spikes')} go to the robot "
+                     "(robot_spikes: the io stage's output spikes)")
     static = static_line(c, profile, power)
     if static is not None and profile.static.inside_unit_energies and inc:
         inc = False
         notes.append(f"static power is inside {profile.name}'s per-event energies: shown, not added "
                      f"({static.energy_j:.3g} J over the run at {static.unit_j:g} W)")
-    if static is not None:
-        pass
-    elif inc:
+    if static is None and inc:
         notes.append(f"profile {profile.name} gives no static power: static_j = 0")
     if not inc:
         notes.append("dynamic energy only: static (leakage, clock, idle) power is not counted (use --static)")

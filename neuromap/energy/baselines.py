@@ -10,10 +10,11 @@ n neurons (the run's counters):
     \qquad E_{mcu} = \text{cycles}\cdot e_{cycle}
 
 (event-driven C code: set a bit per event, clear the bitmap in 32-bit words, test each block's b
-row-slices, add one weight per lit input and neuron, update n neurons); the MCU sleeps for the rest
-of the frame (sleep power not priced). The single-board computer and the GPU module are powered for
-the whole frame: :math:`E = P_{board}\,\Delta t`, whatever the work (their busy time is far below
-40 ms; what it costs beyond idle is inside the power range).
+row-slices, add one weight per lit input and neuron, update n neurons; for a network imported from
+NIR, n L is its counted synaptic ops per frame, every projection's, and n all its neurons); the MCU
+sleeps for the rest of the frame (sleep power not priced). The single-board computer and the GPU
+module are powered for the whole frame: :math:`E = P_{board}\,\Delta t`, whatever the work (their
+busy time is far below 40 ms; what it costs beyond idle is inside the power range).
 """
 from __future__ import annotations
 
@@ -67,7 +68,8 @@ def mcu_cycles(c: Counters, b: Baselines) -> dict:
     ld, mac = m["cycles_per_load"], m["cycles_per_mac"]
     return {"ingestion": m["cycles_per_event"] * ev + P / 32.0,
             "andpool": c.n_blocks * side * (ld + 1),
-            "snn": c.n_neurons * L * (ld + mac) + m["cycles_per_neuron_update"] * c.n_neurons,
+            "snn": (c.total("synaptic_ops") / T if c.imported else c.n_neurons * L) * (ld + mac)
+                   + m["cycles_per_neuron_update"] * c.n_neurons,
             "io": 0.0}
 
 

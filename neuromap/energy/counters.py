@@ -38,14 +38,20 @@ Activity model (per 40 ms frame k; N inputs, n neurons, B Andpool blocks of b x 
 A test run of a network imported from NIR (``neuromap import``; ``network_activity.npz``) counts its
 own work instead, by the same rules (:mod:`neuromap.energy.network`): ``synaptic_ops`` and
 ``synaptic_ops_nonzero`` over every projection (input and population spikes, recurrent ones
-included), ``neuron_updates`` = all its neurons, ``neuron_updates_active`` by SANA-FE's rule on the
-network's Loihi scale, ``output_spikes`` = the spikes of every population (each is routed on the
-chip); the Andpool counters are the same as above.
+included), ``neuron_updates`` = all its neurons (n = ``n_neurons``: every population), ``neuron_updates_active``
+by SANA-FE's rule on the network's Loihi scale, ``output_spikes`` = the spikes of every population
+(each is routed on the chip); the Andpool counters are the same as above. When the network has
+neurons outside its output population, ``robot_spikes`` = the output population's spikes
+(``spikes.csv``: what the student's CPG controller receives, the only spikes that leave the chip)
+and ``n_output`` its neurons (the legs); the paper's network has neither (its one population is the
+output: ``robot_spikes`` = ``output_spikes``). The network's structure (synapses held, neurons per
+population) comes from the run's model directory (:func:`neuromap.energy.network.network_of`), as
+``network``; ``meta['network']`` says where it came from or why it is unknown.
 
 Run-level (not per frame): ``synapse_updates`` (training: each learning step rewrites the labelled
 neuron's N weights, ``summary.json`` ``weight_updates`` x N), ``movements`` (ground-truth leg
-movements, when known) and ``gait_cycles`` = movements / n (each leg moves once per cycle in the
-train, tripod, wave and ripple gaits).
+movements, when known) and ``gait_cycles`` = movements / legs (the output population's neurons; each leg
+moves once per cycle in the train, tripod, wave and ripple gaits).
 
 A training directory's ``activity.npz`` covers one pass over the training recording; the pass ran
 ``loops`` times, so the per-frame arrays are tiled ``loops`` times (its ``spikes.csv`` already spans
@@ -66,6 +72,8 @@ FRAME_COUNTERS = ("frames", "andpool_applications", "events", "i0_lit", "andpool
                   "neuron_updates_active", "neuron_updates_inactive", "neuron_updates", "output_spikes")
 #: Run-level counters (no per-frame breakdown).
 RUN_COUNTERS = ("synapse_updates", "weight_updates")
+#: Per-frame counters only a run of a network with neurons outside its output population has.
+LAYER_COUNTERS = ("robot_spikes",)
 
 
 @dataclass
@@ -87,8 +95,10 @@ class Counters:
     block_threshold: int | None = None              # k: lit pixels that light a block; None = block_inputs (AND)
     per_frame: dict = field(default_factory=dict)   # name -> (n_frames,) int64
     run_level: dict = field(default_factory=dict)   # name -> int
-    output_spikes: np.ndarray | None = None         # (n_frames, n_neurons) bool
+    output_spikes: np.ndarray | None = None         # (n_frames, output neurons) bool: spikes.csv
     meta: dict = field(default_factory=dict)
+    n_output: int | None = None     # neurons of the output population (the legs); None: all n_neurons
+    network: object | None = None   # neuromap.energy.network.NetworkShape of an imported network, when known
 
     @property
     def duration_s(self) -> float:
@@ -100,8 +110,18 @@ class Counters:
         return self.block_inputs if self.block_threshold is None else int(self.block_threshold)
 
     @property
+    def n_output_neurons(self) -> int:
+        """Neurons of the output population: one per leg, the ones whose spikes go to the robot."""
+        return self.n_neurons if self.n_output is None else self.n_output
+
+    @property
+    def imported(self) -> bool:
+        """A run of a network imported from NIR (``network_activity.npz``)."""
+        return "network" in self.meta
+
+    @property
     def gait_cycles(self) -> float | None:
-        return None if self.movements is None else self.movements / self.n_neurons
+        return None if self.movements is None else self.movements / self.n_output_neurons
 
     def total(self, name: str) -> int:
         """Run total of counter ``name`` (per-frame or run-level)."""
@@ -112,18 +132,23 @@ class Counters:
         raise KeyError(name)
 
     def totals(self) -> dict:
-        d = {k: self.total(k) for k in FRAME_COUNTERS}
+        d = {k: self.total(k) for k in FRAME_COUNTERS + LAYER_COUNTERS if k in FRAME_COUNTERS or k in self.per_frame}
         d.update({k: int(v) for k, v in self.run_level.items()})
         d["movements"] = self.movements
         d["gait_cycles"] = self.gait_cycles
         return d
 
     def to_dict(self) -> dict:
-        return {"run_dir": str(self.run_dir), "phase": self.phase, "dt": self.dt, "n_frames": self.n_frames,
-                "duration_s": self.duration_s, "n_neurons": self.n_neurons, "n_inputs": self.n_inputs,
-                "n_blocks": self.n_blocks, "block_inputs": self.block_inputs, "block_threshold": self.andpool_k,
-                "roi": list(self.roi),
-                "loops": self.loops, "gait": self.gait, "totals": self.totals()}
+        d = {"run_dir": str(self.run_dir), "phase": self.phase, "dt": self.dt, "n_frames": self.n_frames,
+             "duration_s": self.duration_s, "n_neurons": self.n_neurons, "n_inputs": self.n_inputs,
+             "n_blocks": self.n_blocks, "block_inputs": self.block_inputs, "block_threshold": self.andpool_k,
+             "roi": list(self.roi),
+             "loops": self.loops, "gait": self.gait, "totals": self.totals()}
+        if self.imported:   # a network imported from NIR: its populations (the paper's run has one)
+            d["n_output_neurons"] = self.n_output_neurons
+            d["network"] = {"source": self.meta["network"],
+                            **(self.network.to_dict() if self.network is not None else {})}
+        return d
 
 
 def collect(run_dir: str | Path) -> Counters:
@@ -163,17 +188,40 @@ def collect(run_dir: str | Path) -> Counters:
               inputs=inp, chip_v=chip_v, mantissas=mant, active_rule=active_rule, meta=meta,
               weight_updates=r.weight_updates, synapse_updates=r.synapse_updates, and_threshold=r.block_threshold)
     if r.network_activity is not None:  # a network imported from NIR: its own per-frame work
-        na, pf = r.network_activity, c.per_frame
-        pf["synaptic_ops"] = na["synaptic_ops"]
-        pf["synaptic_ops_nonzero"] = na["synaptic_ops_nonzero"]
-        pf["neuron_updates"] = na["neurons"]
-        pf["neuron_updates_active"] = na["neuron_updates_active"]
-        pf["neuron_updates_inactive"] = na["neurons"] - na["neuron_updates_active"]
-        pf["output_spikes"] = na["spikes"]
-        c.meta["active_updates"] = ("network_activity.npz (neuromap.energy.network): a synaptic event, v != 0 on "
-                                    "the chip entering the step, or a spike")
-        c.meta.pop("synaptic_ops_nonzero", None)
+        _network_counts(c, r)
     return c
+
+
+def _network_counts(c: Counters, r) -> None:
+    """Turn ``c`` (counted from spikes.csv: the output population) into the counters of the whole
+    imported network of run ``r`` (module docstring)."""
+    from neuromap.energy.network import network_of
+    from neuromap.errors import UserError
+
+    na, pf = r.network_activity, c.per_frame
+    try:
+        c.network = network_of(r.path, r.summary)
+        c.meta["network"] = f"structure from the network model {c.network.model_dir} (neuromap.energy.network)"
+    except UserError as exc:
+        c.meta["network"] = f"structure unknown (synapses held, neurons per population): {exc}"
+    n_all = int(na["neurons"][0]) if len(na["neurons"]) else (
+        c.network.n_neurons if c.network is not None else r.n_neurons)
+    if c.network is not None and c.network.n_neurons != n_all:
+        c.meta["network"] = (f"structure unknown: the network model {c.network.model_dir} has {c.network.n_neurons} "
+                             f"neurons, the run {n_all}")
+        c.network = None
+    if n_all != r.n_neurons:   # neurons outside the output population: only the output's spikes leave the chip
+        pf["robot_spikes"] = pf["output_spikes"]
+        c.n_output, c.n_neurons = r.n_neurons, n_all
+    pf["synaptic_ops"] = na["synaptic_ops"]
+    pf["synaptic_ops_nonzero"] = na["synaptic_ops_nonzero"]
+    pf["neuron_updates"] = na["neurons"]
+    pf["neuron_updates_active"] = na["neuron_updates_active"]
+    pf["neuron_updates_inactive"] = na["neurons"] - na["neuron_updates_active"]
+    pf["output_spikes"] = na["spikes"]
+    c.meta["active_updates"] = ("network_activity.npz (neuromap.energy.network): a synaptic event, v != 0 on "
+                                "the chip entering the step, or a spike")
+    c.meta.pop("synaptic_ops_nonzero", None)
 
 
 def count(*, i0_lit, i10_lit, events, spikes, n_inputs: int, and_block: int, roi, dt: float, phase: str = "test",

@@ -5,6 +5,17 @@ from neuromap.energy.profile import GROUPS
 from neuromap.energy.units import fmt_j as _fmt_j
 
 
+def _spikes(c) -> str:
+    """The run's spikes in words: the output population's (to the robot) and, in a network with hidden
+    populations, every neuron's (routed on the chip)."""
+    if "robot_spikes" not in c.per_frame:
+        return f"{c.total('output_spikes')} output spikes"
+    hidden = c.total("output_spikes") - c.total("robot_spikes")
+    return (f"{c.total('robot_spikes')} output spikes (the output population's {c.n_output_neurons} neurons: "
+            f"what goes to the robot) and {hidden} spikes of the other {c.n_neurons - c.n_output_neurons} neurons "
+            f"({c.total('output_spikes')} spikes routed on the chip)")
+
+
 def energy_markdown(energies: dict, sanafe=None, *, scenario: str = "this-run", power: str = "always-on",
                     metrics: dict | None = None) -> str:
     """``energy.md``: the phases of one run under one profile, readable without the paper."""
@@ -23,7 +34,7 @@ def energy_markdown(energies: dict, sanafe=None, *, scenario: str = "this-run", 
         c = e.counters
         out += [f"## {phase} phase", "",
                 f"{c.n_frames} frames of {c.dt * 1e3:g} ms ({c.duration_s:g} s), {c.total('events')} DVS events in the ROI, "
-                f"{c.total('input_spikes')} input spikes (lit I10 pixels), {c.total('output_spikes')} output spikes, "
+                f"{c.total('input_spikes')} input spikes (lit I10 pixels), {_spikes(c)}, "
                 f"{c.movements if c.movements is not None else 'unknown'} leg movements"
                 + (f", {c.loops} passes over the training recording" if c.phase == "train" else "") + ".", "",
                 f"Andpool: {e.andpool_form}.", "",

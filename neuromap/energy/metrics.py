@@ -6,17 +6,23 @@ for benchmarking neuromorphic computing algorithms and systems", Nature Communic
 its algorithm-track complexity metrics, with one inference = one 40 ms frame (one SNN step) and
 also per leg movement:
 
-* **footprint** (bytes): parameters and state buffers as deployed: n x N weights (8-bit mantissas
-  on Loihi; float32 / float64 in software) + n neurons' state (u, v; 24-bit on Loihi);
-* **connection sparsity**: zero weights / all weights (of the quantized weights when the run's model
-  is found);
-* **activation sparsity**: 1 - (non-zero activations / all activations), activations = the n
-  neurons' output spikes per step (the input layer's, I10, is given beside it);
-* **synaptic operations**: *dense* = every synapse every step (n N T), *effective* = accumulates for
-  a non-zero input and a non-zero weight (``synaptic_ops_nonzero``; spiking inputs: accumulates,
-  not multiply-accumulates);
-* **neuron updates** per inference: n per step (n x the chip's ticks per frame on a chip with its own
-  timestep);
+* **footprint** (bytes): parameters and state buffers as deployed: the synapses held (n x N weights
+  for the paper's network; for an imported one, every entry of its dense projections and the non-zero
+  weights of its sparse ones, :class:`neuromap.energy.network.NetworkShape`, without sparse index
+  storage) at 8-bit mantissas on Loihi, float32 / float64 in software, + all n neurons' state (u, v;
+  24-bit on Loihi);
+* **connection sparsity**: zero weights / all weights held (of the quantized weights when the run's
+  model is found);
+* **activation sparsity** (NeuroBench's ``ActivationSparsity``): the fraction of zero activations,
+  1 - (non-zero activations / all activations), where the activations are the outputs of every
+  neuron of the network (all n, hidden populations included; non-spiking readouts count as silent)
+  at every step: 1 - spikes / (n T). A neuron spikes at most once per step, so it lies in [0, 1]. The
+  input layer's (I10) is given beside it;
+* **synaptic operations**: *dense* = every synapse held, every step (n N T for the paper's network),
+  *effective* = accumulates for a non-zero input and a non-zero weight (``synaptic_ops_nonzero``;
+  spiking inputs: accumulates, not multiply-accumulates);
+* **neuron updates** per inference: n per step, every population (n x the chip's ticks per frame on
+  a chip with its own timestep);
 * **latency per frame** (s): the profile's ``[timing] step_time``, and **EDP** = energy per frame x
   latency per frame (J s).
 """
@@ -30,10 +36,14 @@ from neuromap.energy.counters import Counters
 def neurobench_metrics(c: Counters) -> dict:
     """The profile-independent NeuroBench metrics of ``c`` (module docstring)."""
     n, N, T = c.n_neurons, c.n_inputs, c.n_frames
-    fx = c.meta.get("fixed_point")
+    fx, net = c.meta.get("fixed_point"), c.network
+    syn = n * N if not c.imported else net.synapses if net is not None else None
     if fx is not None:
         zero_w = float((fx.mantissas == 0).sum()) / fx.mantissas.size
         wsrc = f"quantized weights of {fx.model_dir}"
+    elif net is not None:
+        zero_w = net.synapses_zero / net.synapses if net.synapses else float("nan")
+        wsrc = f"Loihi weight mantissas of the synapses held by the network model {net.model_dir}"
     else:
         nz = c.total("synaptic_ops_nonzero")
         zero_w = 1.0 - nz / c.total("synaptic_ops") if c.total("synaptic_ops") else float("nan")
@@ -42,20 +52,22 @@ def neurobench_metrics(c: Counters) -> dict:
     M = c.movements
     out = {
         "inference": "one 40 ms frame (one SNN step)",
-        "footprint_bytes_loihi": n * N * 1 + n * 2 * 3,
-        "footprint_bytes_float32": n * N * 4 + n * 2 * 4,
+        "footprint_bytes_loihi": syn * 1 + n * 2 * 3 if syn is not None else None,
+        "footprint_bytes_float32": syn * 4 + n * 2 * 4 if syn is not None else None,
         "connection_sparsity": zero_w,
         "connection_sparsity_source": wsrc,
         "activation_sparsity": 1.0 - S / (n * T) if T else float("nan"),
         "input_activation_sparsity": 1.0 - c.total("input_spikes") / (N * T) if T else float("nan"),
-        "dense_synaptic_ops_per_frame": float(n * N),
+        "dense_synaptic_ops_per_frame": float(syn) if syn is not None else None,
         "effective_synaptic_ops_per_frame": c.total("synaptic_ops_nonzero") / T if T else float("nan"),
         "neuron_updates_per_frame": float(n),
         "frames_per_movement": T / M if M else None,
         "effective_synaptic_ops_per_movement": c.total("synaptic_ops_nonzero") / M if M else None,
-        "dense_synaptic_ops_per_movement": n * N * T / M if M else None,
+        "dense_synaptic_ops_per_movement": syn * T / M if M and syn is not None else None,
         "neuron_updates_per_movement": n * T / M if M else None,
     }
+    if c.imported:   # an imported network: where its structure came from
+        out["synapses_source"] = c.meta["network"]
     return out
 
 

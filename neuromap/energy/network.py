@@ -14,10 +14,19 @@ The same rules as the paper's network (:mod:`neuromap.energy.counters`,
 * ``synaptic_ops_nonzero``: the same, counting only synapses whose Loihi weight mantissa is non-zero
   (:mod:`neuromap.loihi.graph_mapping`, as :mod:`neuromap.energy.counters` does for the paper's network);
 * ``spikes``: every population's spikes; ``neurons``: all neurons of the network.
+
+The output population's spikes (what the student, and the robot, receive) are ``spikes.csv``;
+:func:`network_of` reads the structure (:class:`NetworkShape`: neurons per population, synapses
+held) from the run's model directory, for the counts that need more than the run's activity.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+from pathlib import Path
+
 import numpy as np
+
+from neuromap.errors import UserError
 
 
 def activity(g, net, s_in) -> dict:
@@ -54,3 +63,75 @@ def activity(g, net, s_in) -> dict:
         spikes += g.spikes[p.name].sum(axis=1)
     return {"synaptic_ops": ops, "synaptic_ops_nonzero": ops_nz, "neuron_updates_active": active, "spikes": spikes,
             "neurons": np.full(T, net.n_neurons, np.int64)}
+
+
+@dataclass(frozen=True)
+class NetworkShape:
+    r"""What the accounting needs of an imported network's structure (from its model directory).
+
+    Synapses *held* follow the fan-out rule of :func:`activity`: every entry of a dense projection
+    (zero weights included, as a dense synapse memory holds them), the non-zero weights of a sparse
+    one. ``synapses_zero``: held synapses whose Loihi weight mantissa is 0; ``input_neurons``: the
+    neurons of the populations the input projects into; ``input_synapses``: the synapses held from
+    the input (its fan-out)."""
+
+    populations: dict       # name -> neurons, in the network's order
+    output: str
+    synapses: int
+    synapses_zero: int
+    input_neurons: int
+    input_synapses: int
+    model_dir: str
+
+    @property
+    def n_neurons(self) -> int:
+        return sum(self.populations.values())
+
+    def to_dict(self) -> dict:
+        return {"model": self.model_dir, "populations": dict(self.populations), "output": self.output,
+                "synapses": self.synapses, "synapses_zero_weight": self.synapses_zero,
+                "input_neurons": self.input_neurons, "input_synapses": self.input_synapses}
+
+
+def shape(net, model_dir: str = "") -> NetworkShape:
+    """The :class:`NetworkShape` of a :class:`neuromap.snn.graph.Network`."""
+    from neuromap.loihi.graph_mapping import map_network, proj_key
+    from neuromap.snn.graph import is_sparse
+
+    maps = map_network(net)
+    held = zero = in_syn = 0
+    fed = set()
+    for pr in net.projections:
+        fan = (pr.weight != 0) if is_sparse(pr.weight) else np.ones(pr.weight.shape, bool)
+        mant = maps[pr.dst].weights[proj_key(pr)][0]
+        held += int(fan.sum())
+        zero += int((fan & (mant == 0)).sum())
+        if pr.src == "input":
+            fed.add(pr.dst)
+            in_syn += int(fan.sum())
+    pops = {p.name: int(p.n) for p in net.populations}
+    return NetworkShape(pops, net.output, held, zero, sum(pops[n] for n in fed), in_syn, str(model_dir))
+
+
+def network_of(run_dir, summary: dict) -> NetworkShape:
+    """The :class:`NetworkShape` of the imported model a test run names (``summary.json`` ``model``),
+    checked against the run (inputs, output population); :class:`UserError` when it is not found,
+    not readable or not the run's."""
+    from neuromap.nir.model import is_network_model, load_network_model
+
+    m = summary.get("model")
+    if not isinstance(m, str):
+        raise UserError(f"{run_dir}: summary.json names no model directory ('model')")
+    p = Path(m)
+    if not p.is_absolute() and not p.exists():
+        p = Path(run_dir) / m
+    if not is_network_model(p):
+        raise UserError(f"{p}: not an imported model directory (no network.nir)")
+    _, net = load_network_model(p)
+    s = shape(net, str(p))
+    out = summary.get("network", {}).get("output", s.output) if isinstance(summary.get("network"), dict) else s.output
+    if (net.n_inputs, s.output, s.populations[s.output]) != (summary.get("n_inputs"), out, summary.get("n_neurons")):
+        raise UserError(f"{p}: the network ({net.n_inputs} inputs, output {s.output!r} of {s.populations[s.output]} "
+                        f"neurons) is not the run's ({summary.get('n_inputs')} inputs, output {out!r} of "
+                        f"{summary.get('n_neurons')})")
+    return s

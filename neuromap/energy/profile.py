@@ -27,7 +27,7 @@ SHIPPED = ("paper-unit-prices", "loihi1", "loihi1-sanafe", "loihi1-andpool-neuro
 SNN_PROFILES = SHIPPED[:-1]
 
 DERIVED_COUNTERS = ("input_messages", "input_hops_ew", "input_hops_ns", "andpool_gate_toggles", "bitmap_bits",
-                    "bitmap_bit_seconds", "andpool_transistor_seconds", "neuron_ticks", "merge_events")
+                    "bitmap_bit_seconds", "andpool_transistor_seconds", "neuron_ticks", "merge_events", "robot_spikes")
 KNOWN_COUNTERS = FRAME_COUNTERS + RUN_COUNTERS + DERIVED_COUNTERS
 #: The system's stages, in processing order (static power is priced apart: :class:`Static`).
 GROUPS = ("ingestion", "andpool", "snn", "io")

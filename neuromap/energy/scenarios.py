@@ -37,9 +37,13 @@ def _slots(T: int, k: int) -> np.ndarray:
 
 
 def with_activity(c: Counters, input_spikes: np.ndarray, output_spikes: np.ndarray,
-                  andpool_applications: np.ndarray | None = None, i0_scale: float = 1.0) -> Counters:
-    """``c`` with other per-frame input spikes, output spikes (and Andpool applications, lit-pixel scale);
-    the SNN's derived counters follow (synaptic ops; active updates in frames with input or a spike)."""
+                  andpool_applications: np.ndarray | None = None, i0_scale: float = 1.0,
+                  robot_spikes: np.ndarray | None = None) -> Counters:
+    """``c`` with other per-frame input spikes, output spikes (and Andpool applications, lit-pixel scale;
+    in a network with hidden populations, other spikes to the robot: None keeps the run's);
+    the SNN's derived counters follow (synaptic ops: each input spike reaches its fan-out, the n
+    neurons of the paper's network, the synapses held from the input of an imported one when its
+    structure is known; active updates in frames with input or a spike)."""
     n = c.n_neurons
     L = np.asarray(input_spikes, dtype=np.int64)
     S = np.asarray(output_spikes, dtype=np.int64)
@@ -47,8 +51,11 @@ def with_activity(c: Counters, input_spikes: np.ndarray, output_spikes: np.ndarr
     frac = (c.per_frame["synaptic_ops_nonzero"].sum() / c.per_frame["synaptic_ops"].sum()
             if c.per_frame["synaptic_ops"].sum() else 1.0)
     active = np.where(L > 0, n, np.minimum(S, n)).astype(np.int64)
-    pf.update(input_spikes=L, synaptic_ops=n * L, synaptic_ops_nonzero=np.rint(frac * n * L).astype(np.int64),
+    ops = n * L if c.network is None else np.rint(c.network.input_synapses / c.n_inputs * L).astype(np.int64)
+    pf.update(input_spikes=L, synaptic_ops=ops, synaptic_ops_nonzero=np.rint(frac * ops).astype(np.int64),
               output_spikes=S, neuron_updates_active=active, neuron_updates_inactive=n - active)
+    if "robot_spikes" in pf and robot_spikes is not None:
+        pf["robot_spikes"] = np.asarray(robot_spikes, dtype=np.int64)
     if andpool_applications is not None:
         pf["andpool_applications"] = np.asarray(andpool_applications, dtype=np.int64)
     # every lit I10 pixel needs k lit pixels of its block of I0 (k = b*b: a fully lit block)
@@ -71,7 +78,7 @@ def paper_activity(c: Counters, which: str = "typical") -> Counters:
         L[s0] += k                         # k lit I10 pixels in the movement's first frame
         A[s0] += 1                         # one Andpool application per movement
         S[min(s0 + 1, T - 1)] += 1         # one output spike, in the next frame
-    return with_activity(c, L, S, A)
+    return with_activity(c, L, S, A, robot_spikes=S)
 
 
 def scenario_counters(c: Counters, scenario: str, which: str = "typical") -> Counters:
