@@ -69,10 +69,10 @@ def _andpool_graph(b, thresholds, side=20):
              "pool": nir.SumPool2d(kernel_size=np.array([b, b]), stride=np.array([b, b]), padding=np.array([0, 0])),
              "fire": nir.Threshold(threshold=np.asarray(thresholds, dtype=float).reshape(1, h, h)),
              "flat": nir.Flatten(input_type={"input": np.array([1, h, h])}, start_dim=0, end_dim=-1),
-             "fc": nir.Affine(weight=np.ones((2, h * h)), bias=np.zeros(2)),
-             "out": nir.CubaLIF(tau_syn=np.full(2, 0.1), tau_mem=np.full(2, 0.5), r=np.ones(2), v_leak=np.zeros(2),
-                                v_threshold=np.ones(2), v_reset=np.zeros(2), w_in=np.ones(2)),
-             "output": nir.Output(output_type={"output": np.array([2])})}
+             "fc": nir.Affine(weight=np.ones((6, h * h)), bias=np.zeros(6)),
+             "out": nir.CubaLIF(tau_syn=np.full(6, 0.1), tau_mem=np.full(6, 0.5), r=np.ones(6), v_leak=np.zeros(6),
+                                v_threshold=np.ones(6), v_reset=np.zeros(6), w_in=np.ones(6)),
+             "output": nir.Output(output_type={"output": np.array([6])})}
     edges = [("in", "pool"), ("pool", "fire"), ("fire", "flat"), ("flat", "fc"), ("fc", "out"), ("out", "output")]
     return nir.NIRGraph(nodes=nodes, edges=edges, metadata={"dt": 0.04}, type_check=False)
 
@@ -346,7 +346,43 @@ def _bad_graphs():
                                edges=[("i", "a"), ("a", "n"), ("n", "o")], metadata={}, type_check=False), "dt"
 
 
-@pytest.mark.parametrize("case", list(_bad_graphs()), ids=lambda c: c[0])
+def _lif_graph(md=None, lif_md=None, shape=(1, 60, 60)):
+    """Input (1, 60, 60) -> Flatten -> Affine(6 x 3600) -> LIF(6) -> Output: a foreign graph the
+    model config accepts (six output neurons), with the given graph and neuron metadata."""
+    import nir
+
+    n_in = int(np.prod(shape))
+    w = np.random.default_rng(0).uniform(0, 0.3, (6, n_in)) * (np.random.default_rng(1).random((6, n_in)) < 0.2)
+    nodes = {"input": nir.Input(input_type={"input": np.array(shape)}),
+             "flat": nir.Flatten(input_type={"input": np.array(shape)}, start_dim=0),
+             "fc": nir.Affine(weight=w, bias=np.zeros(6)),
+             "lif": nir.LIF(tau=np.full(6, 0.2), r=np.ones(6), v_leak=np.zeros(6), v_threshold=np.ones(6),
+                            v_reset=np.zeros(6), metadata=lif_md or {}),
+             "output": nir.Output(output_type={"output": np.array([6])})}
+    return nir.NIRGraph(nodes=nodes, edges=[("input", "flat"), ("flat", "fc"), ("fc", "lif"), ("lif", "output")],
+                        metadata={"dt": 0.04} if md is None else md, type_check=False)
+
+
+def _bad_metadata():
+    """Metadata of the wrong type (nir gives back whatever the writer stored): each is one error
+    line, as a negative dt or refractory period is, never float()'s traceback or a silent value."""
+    ref = "neuromap_refractory_s"
+    yield "dt-string", _lif_graph({"dt": "forty ms"}), "graph: metadata 'dt' must be one number of seconds, got str"
+    yield "dt-array", _lif_graph({"dt": np.array([0.04, 0.02])}), "metadata 'dt' must be one number of seconds, got an array"
+    yield "dt-bool", _lif_graph({"dt": True}), "metadata 'dt' must be one number of seconds"
+    yield "dt-negative", _lif_graph({"dt": -0.04}), "dt must be a positive number of seconds"
+    yield "ref-string", _lif_graph(lif_md={ref: "two"}), f"node 'lif': metadata {ref} must be one number of seconds"
+    yield "ref-array", _lif_graph(lif_md={ref: np.array([0.1, 0.2])}), f"node 'lif': metadata {ref} must be one number"
+    yield "ref-negative", _lif_graph(lif_md={ref: -1.0}), f"node 'lif': metadata {ref} must be >= 0 seconds"
+    yield "ref-huge", _lif_graph(lif_md={ref: 1e20}), "is more than 2147483647 steps"   # int64/int32 overflow before
+    yield "model-number", _lif_graph({"dt": 0.04, "neuromap_model": 5}), "'neuromap_model' must be a JSON object"
+    yield "model-json-list", _lif_graph({"dt": 0.04, "neuromap_model": "[1, 2]"}), "must be a JSON object, got JSON list"
+    yield "model-json-number", _lif_graph({"dt": 0.04, "neuromap_model": "5"}), "must be a JSON object, got JSON int"
+    # an input the model config cannot frame (n_inputs assumes a square ROI): refused up front
+    yield "rect", _lif_graph(shape=(1, 50, 60)), "graph: input (1, 50, 60) is not square"
+
+
+@pytest.mark.parametrize("case", list(_bad_graphs()) + list(_bad_metadata()), ids=lambda c: c[0])
 def test_import_refuses_with_one_error_line_and_writes_nothing(case, tmp_path, capsys):
     import nir
 
@@ -358,6 +394,184 @@ def test_import_refuses_with_one_error_line_and_writes_nothing(case, tmp_path, c
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error: ") and expect in err[0], err
     assert not out.exists() and sorted(x.name for x in tmp_path.iterdir()) == ["bad.nir"]
+
+
+@pytest.mark.parametrize("md,lif_md,steps", [({"dt": np.array([0.04])}, {"neuromap_refractory_s": np.array([0.2])}, 5),
+                                           ({"dt": np.float32(0.04)}, {"neuromap_refractory_s": 2}, 50)])
+def test_import_reads_metadata_that_is_one_number(md, lif_md, steps, tmp_path):
+    """The positive side of the metadata checks: a one-element array, a float32 and an int are numbers."""
+    import nir
+
+    from neuromap.config import load_model
+
+    nir.write(str(tmp_path / "g.nir"), _lif_graph(md, lif_md))
+    assert main(["import", str(tmp_path / "g.nir"), "--out", str(tmp_path / "m"), "--dt", "0.04"]) == 0
+    imp = json.loads((tmp_path / "m" / "import.json").read_text())
+    assert imp["populations"][0]["refractory_steps"] == steps
+    assert load_model(tmp_path / "m").dt == pytest.approx(0.04, rel=1e-6)
+
+
+def test_import_refuses_a_dt_that_differs_from_the_graphs(tmp_path, capsys):
+    """--dt is the step of a graph without one; against the graph's own dt (what its dynamics are
+    defined with) a different value is refused naming both, the same value is fine."""
+    import nir
+
+    from neuromap.config import load_model
+    from neuromap.errors import UserError
+    from neuromap.nir.model import load_network_model
+
+    g = tmp_path / "g.nir"
+    nir.write(str(g), _lif_graph())
+    assert main(["import", str(g), "--out", str(tmp_path / "q1"), "--dt", "0.01"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: --dt 0.01 s differs from the graph's dt 0.04 s"), err
+    assert not (tmp_path / "q1").exists()
+    assert main(["import", str(g), "--out", str(tmp_path / "q2"), "--dt", "0.04"]) == 0
+    assert load_model(tmp_path / "q2").dt == 0.04
+    # a graph without dt takes --dt
+    nir.write(str(tmp_path / "nodt.nir"), _lif_graph({}))
+    assert main(["import", str(tmp_path / "nodt.nir"), "--out", str(tmp_path / "q3"), "--dt", "0.01"]) == 0
+    assert load_model(tmp_path / "q3").dt == 0.01
+    assert json.loads((tmp_path / "q3" / "import.json").read_text())["dt_source"] == "--dt"
+    # a model.toml edited to another dt than its graph's is refused when it is run, naming the file
+    toml = tmp_path / "q2" / "model.toml"
+    text = toml.read_text()
+    assert "\ndt = 0.04\n" in text
+    toml.write_text(text.replace("\ndt = 0.04\n", "\ndt = 0.02\n"))
+    with pytest.raises(UserError, match=r"model.toml: dt 0.02 s differs from the graph's dt 0.04 s"):
+        load_network_model(tmp_path / "q2")
+
+
+def test_import_refuses_a_non_square_input_even_with_a_matching_roi(tmp_path, capsys):
+    """A (1, 50, 60) input with --roi 338,100,600,500 used to import and then fail in imitate
+    (model.toml's n_inputs is (roi width / and_block)^2 = 3600, the graph takes 3000): refused at
+    import, with the hint no longer pointing at --roi; a square graph with a square --roi imports
+    and loads with matching inputs."""
+    import nir
+
+    from neuromap.nir.model import load_network_model
+
+    nir.write(str(tmp_path / "rect.nir"), _lif_graph(shape=(1, 50, 60)))
+    assert main(["import", str(tmp_path / "rect.nir"), "--out", str(tmp_path / "q6"),
+                 "--roi", "338,100,600,500"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "is not square" in err[0] and "only square inputs (1, N, N)" in err[0], err
+    assert not (tmp_path / "q6").exists()
+    nir.write(str(tmp_path / "sq.nir"), _lif_graph())
+    assert main(["import", str(tmp_path / "sq.nir"), "--out", str(tmp_path / "q7"), "--roi", "338,100,600,600"]) == 0
+    cfg, net = load_network_model(tmp_path / "q7")
+    assert cfg.roi == (338, 100, 600, 600) and cfg.n_inputs == net.n_inputs == 3600
+
+
+def test_an_auto_roi_keeps_the_graphs_input_side_and_its_own_andpool(demo_recordings, tmp_path):
+    """With an auto ROI the Andpool block may follow the robot's extent (auto_pool), keeping the
+    image's side: that side is the graph's (a 12x12 input ran into "region of interest ... gives
+    3600 inputs; the model has 144"), and a graph's own Andpool keeps its block (a 5x5 Andpool on a
+    300x300 input was run on a 600x600 ROI)."""
+    import nir
+
+    tri = str(demo_recordings["tripod"])
+    nir.write(str(tmp_path / "s12.nir"), _lif_graph(shape=(1, 12, 12)))
+    nir.write(str(tmp_path / "ap5.nir"), _andpool_graph(5, np.full(3600, 20.5), side=300))
+    for name in ("s12", "ap5"):
+        assert main(["import", str(tmp_path / f"{name}.nir"), "--out", str(tmp_path / f"m_{name}")]) == 0
+        assert main(["imitate", tri, "--model", str(tmp_path / f"m_{name}"), "--out", str(tmp_path / f"r_{name}"),
+                     "--backend", "numpy"]) == 0
+    s12 = json.loads((tmp_path / "r_s12" / "summary.json").read_text())
+    assert s12["n_inputs"] == 144
+    ap5 = json.loads((tmp_path / "r_ap5" / "summary.json").read_text())
+    assert (ap5["and_block"], ap5["and_threshold"], ap5["n_inputs"]) == (5, 21, 3600)
+    assert ap5["roi"][2:] == [300, 300]
+
+
+def _lateral(a_name, extra=(("b", "lat"), ("lat", "A"))):
+    """input -> fa -> A and input -> fb -> b, plus ``extra`` edges ("A" standing for ``a_name``):
+    by default b -> Linear(-0.2 I) -> A, a lateral edge between two populations of one layer."""
+    import nir
+
+    rng = np.random.default_rng(4)
+
+    def lif():
+        return nir.LIF(tau=np.full(6, 0.2), r=np.ones(6), v_leak=np.zeros(6), v_threshold=np.ones(6),
+                       v_reset=np.zeros(6))
+
+    def w(scale):   # uniform (not on a grid): no v lands exactly on the threshold
+        return rng.uniform(0, scale, (6, 3600)) * (rng.random((6, 3600)) < 0.1)
+
+    nodes = {"input": nir.Input(input_type={"input": np.array([1, 60, 60])}),
+             "flat": nir.Flatten(input_type={"input": np.array([1, 60, 60])}, start_dim=0),
+             "fa": nir.Affine(weight=w(0.016), bias=np.zeros(6)), a_name: lif(),
+             "fb": nir.Affine(weight=w(0.012), bias=np.zeros(6)), "b": lif(),
+             "lat": nir.Linear(weight=-0.2 * np.eye(6)), "back": nir.Linear(weight=-0.2 * np.eye(6)),
+             "output": nir.Output(output_type={"output": np.array([6])})}
+    edges = [("input", "flat"), ("flat", "fa"), ("fa", a_name), ("flat", "fb"), ("fb", "b"), (a_name, "output")]
+    edges += [tuple(a_name if x == "A" else x for x in e) for e in extra]
+    used = {x for e in edges for x in e}
+    return nir.NIRGraph(nodes={k: v for k, v in nodes.items() if k in used}, edges=edges, metadata={"dt": 0.04},
+                        type_check=False)
+
+
+def test_lateral_edge_between_populations_of_a_layer_does_not_depend_on_names(tmp_path):
+    """b -> A at the same depth is a lateral (recurrent) edge with one step of delay whatever A is
+    called: with A = 'a' (before 'b') and A = 'z' (after it) the same network, checked by hand
+    (A sees b's spikes of the previous step), on numpy, Brian2 and Lava float identically and on
+    Lava fixed within its documented tolerance (measured: 74 of 76 spikes within one step, 2 extra).
+    Before, graph (alphabetical) order decided: 'z' was refused as a skip connection."""
+    from neuromap.crossval.layers import within_one_step
+    from neuromap.nir.import_ import network_from_graph
+    from neuromap.nir.model import import_to_dir
+    from neuromap.snn import graph, graph_brian2, graph_lava
+
+    frames = np.random.default_rng(1).random((60, 3600)) < 0.05
+    runs = {}
+    for a in ("a", "z"):
+        net, info = network_from_graph(_lateral(a))
+        lat = [pr for pr in net.projections if pr.src == "b" and pr.dst == a]
+        assert len(lat) == 1 and lat[0].recurrent and net.depth()[a] == net.depth()["b"] == 1
+        ref = runs[a] = graph.run(frames, net)
+        assert ref.spikes[a].sum() > 20 and ref.spikes["b"].sum() > 20
+        for other in (graph_brian2.run(frames, net), graph_lava.run_float(frames, net)):
+            for k in (a, "b"):
+                assert np.array_equal(ref.spikes[k], other.spikes[k]), (a, k)
+        fx = graph_lava.run_fixed(frames, net)
+        for k in (a, "b"):
+            m = within_one_step(ref.spikes[k], fx.spikes[k])
+            assert m["recall"] >= 0.9 and m["extra"] <= 0.1, (a, k, m)
+        import nir
+
+        nir.write(str(tmp_path / f"{a}.nir"), _lateral(a))
+        import_to_dir(tmp_path / f"{a}.nir", tmp_path / f"m_{a}")   # the command's path, no skip-connection error
+    assert np.array_equal(runs["a"].spikes["a"], runs["z"].spikes["z"])
+    assert np.array_equal(runs["a"].spikes["b"], runs["z"].spikes["b"])
+    # by hand: A's input at step k is W_a x[k] - 0.2 s_b[k-1] (LIF, tau 0.2, r 1, threshold 1, reset 0)
+    net, _ = network_from_graph(_lateral("a"))
+    wa = next(pr.weight for pr in net.projections if pr.src == "input" and pr.dst == "a")
+    sb = runs["a"].spikes["b"]
+    for delay, same in ((1, True), (0, False)):
+        v, out = np.zeros(6), []
+        for k in range(len(frames)):
+            prev = sb[k - delay] if k >= delay else np.zeros(6, bool)
+            v = v + 0.04 / 0.2 * (0 - v) + (wa @ frames[k] - 0.2 * prev) / 0.2
+            out.append(v > 1)
+            v[out[-1]] = 0
+        assert np.array_equal(np.array(out), runs["a"].spikes["a"]) is same, delay
+    # and the lateral edge matters: without it A fires differently
+    net0, _ = network_from_graph(_lateral("a", extra=()))
+    assert not np.array_equal(graph.run(frames, net0).spikes["a"], runs["a"].spikes["a"])
+
+
+@pytest.mark.parametrize("a", ["a", "z"])
+def test_a_cycle_of_lateral_edges_is_refused_naming_it(a, tmp_path, capsys):
+    """A -> b -> A between two populations of one layer: the cycle is named, for either name of A
+    (not "skip connection"; one of the two edges would have to be taken as feed-forward)."""
+    import nir
+
+    nir.write(str(tmp_path / "g.nir"), _lateral(a, extra=(("b", "lat"), ("lat", "A"), ("A", "back"), ("back", "b"))))
+    assert main(["import", str(tmp_path / "g.nir"), "--out", str(tmp_path / "m")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: node ") and "skip" not in err[0], err
+    assert "lateral edges between populations of the same layer (depth 1) form a cycle" in err[0]
+    assert f"'{a}' -> 'b' -> '{a}'" in err[0] or f"'b' -> '{a}' -> 'b'" in err[0], err
 
 
 def test_import_and_export_bad_files(tmp_path, capsys):

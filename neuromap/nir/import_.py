@@ -16,7 +16,9 @@ is its output.
 Anything else is refused with a :class:`~neuromap.errors.UserError` naming the node and why:
 unsupported node types (e.g. ``Delay``, ``Scale``, ``AvgPool2d``, ``Conv1d``, nested graphs),
 several inputs or outputs, an output not fed by a neuron node, per-neuron time constants, biases
-into current-based synapses, skip connections, recurrence other than within one depth.
+into current-based synapses, skip connections, recurrence other than within one depth, a cycle
+of lateral edges between populations of one layer, metadata (``dt``, refractory) that is not one
+number of seconds, or a ``dt`` given that differs from the graph's own.
 """
 from __future__ import annotations
 
@@ -33,6 +35,7 @@ NEURONS = ("CubaLIF", "CubaLI", "LIF", "LI", "IF")
 SUPPORTED = ("Input", "Output", "Threshold") + LINEAR + NEURONS
 REFRACTORY_KEY = "neuromap_refractory_s"
 RESET_CURRENT_KEY = "neuromap_reset_current"   # the model's reset_conductance on a CubaLIF node
+MAX_REFRACTORY_STEPS = 2**31 - 1
 
 
 def read_graph(path):
@@ -60,6 +63,18 @@ def _meta(node) -> dict:
             v = v.item()
         out[k] = v
     return out
+
+
+def _seconds(v, what: str) -> float:
+    """One number of seconds from metadata: nir reads back what the writer stored (a string, an
+    array, a bool), where ``float`` raises or turns ``True`` into 1 s; a real number (or an array
+    of exactly one) is a time."""
+    if isinstance(v, np.ndarray) and v.size == 1 and v.dtype.kind in "iuf":
+        v = v.reshape(-1)[0].item()
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
+        got = f"an array of shape {v.shape}" if isinstance(v, np.ndarray) else f"{type(v).__name__} {str(v)[:40]!r}"
+        raise UserError(f"{what} must be one number of seconds, got {got}")
+    return float(v)
 
 
 def _param(node, key, n, shape, name):
@@ -90,9 +105,12 @@ def _population(node, name, shape, dt) -> Population:
         p = Population(name, t, n, r=P("r"), v_threshold=P("v_threshold"), v_reset=P("v_reset"))
     md = _meta(node)
     if REFRACTORY_KEY in md:
-        ref = float(md[REFRACTORY_KEY])
+        ref = _seconds(md[REFRACTORY_KEY], f"node {name!r}: metadata {REFRACTORY_KEY}")
         if not ref >= 0 or not math.isfinite(ref):
             raise UserError(f"node {name!r}: metadata {REFRACTORY_KEY} must be >= 0 seconds")
+        if ref / dt > MAX_REFRACTORY_STEPS:   # Lava fixed counts them in an int32 register (numpy: int64)
+            raise UserError(f"node {name!r}: metadata {REFRACTORY_KEY} {ref:g} s is more than "
+                            f"{MAX_REFRACTORY_STEPS} steps of {dt:g} s")
         p.refractory_steps = int(round(ref / dt))
     if RESET_CURRENT_KEY in md:
         rc = md[RESET_CURRENT_KEY]
@@ -147,8 +165,12 @@ def _andpool(graph, inp: str, succ: dict) -> tuple | None:
     return b, nxt[0], (1, in_shape[1] // b, in_shape[2] // b), [pool, nxt[0]], int(k.flat[0])
 
 
-def network_from_graph(graph, *, dt: float | None = None) -> tuple[Network, dict]:
-    """The Network of a NIR graph and an info dict (andpool block, input shape, dt and its source)."""
+def network_from_graph(graph, *, dt: float | None = None, dt_source: str = "--dt") -> tuple[Network, dict]:
+    """The Network of a NIR graph and an info dict (andpool block, input shape, dt and its source).
+
+    ``dt`` is the step when the graph's metadata has none; when it has one, that is the step the
+    graph's dynamics were made for, and a different ``dt`` (named ``dt_source`` in the message)
+    is refused rather than dropped silently."""
     nodes = dict(graph.nodes)
     edges = [(str(a), str(b)) for a, b in graph.edges]
     for name, node in nodes.items():
@@ -179,11 +201,18 @@ def network_from_graph(graph, *, dt: float | None = None) -> tuple[Network, dict
     md = _meta(graph)
     dt_src = "graph metadata 'dt'"
     if "dt" in md:
-        dt = float(md["dt"])
+        g_dt = _seconds(md["dt"], "graph: metadata 'dt'")
+        if not (g_dt > 0 and math.isfinite(g_dt)):
+            raise UserError(f"graph: dt must be a positive number of seconds, got {g_dt}")
+        if dt is not None and not math.isclose(dt, g_dt, rel_tol=1e-6):  # 1e-6: a dt stored as float32
+            hint = f"; leave {dt_source} out or give the same value" if dt_source.startswith("--") else ""
+            raise UserError(f"{dt_source} {dt:.9g} s differs from the graph's dt {g_dt:.9g} s (its metadata "
+                            f"'dt', the step its dynamics are defined with){hint}")
+        dt = g_dt
     elif dt is None:
         raise UserError("graph: no 'dt' in its metadata; give the step with --dt SECONDS")
     else:
-        dt_src = "--dt"
+        dt_src = dt_source
     if not (dt > 0 and math.isfinite(dt)):
         raise UserError(f"graph: dt must be a positive number of seconds, got {dt}")
     try:
@@ -303,7 +332,7 @@ def network_from_graph(graph, *, dt: float | None = None) -> tuple[Network, dict
                         f"(is fed by {', '.join(op) or 'nothing'})")
     if not pops:
         raise UserError("graph: has no neuron nodes")
-    # feed-forward order: shortest number of synapse hops from the input (ties: graph order)
+    # layers: shortest number of synapse hops from the input; the order within a layer: _layer_order
     hops = {"input": 0}
     frontier = ["input"]
     while frontier:
@@ -318,7 +347,7 @@ def network_from_graph(graph, *, dt: float | None = None) -> tuple[Network, dict
     unreached = [k for k in names if k not in hops]
     if unreached:
         raise UserError(f"node {unreached[0]!r} ({pops[unreached[0]].kind}): not reachable from the input")
-    ordered = sorted(names, key=lambda k: (hops[k], names.index(k)))
+    ordered = _layer_order(names, hops, projections)
     net = Network(dt=dt, n_inputs=int(np.prod(src_shape)), populations=[pops[k] for k in ordered],
                   projections=projections, output=op[0], input_shape=tuple(src_shape))
     net.validate()
@@ -332,6 +361,35 @@ def network_from_graph(graph, *, dt: float | None = None) -> tuple[Network, dict
                             for pr in net.projections],
             "output": net.output, "metadata": {k: v for k, v in md.items() if isinstance(v, (str, int, float))}}
     return net, info
+
+
+def _layer_order(names: list, hops: dict, projections: list) -> list:
+    """Populations layer by layer (``hops`` from the input), in a layer each lateral edge's target
+    before its source: :meth:`~neuromap.snn.graph.Network.validate` takes an edge as recurrent (one
+    step of delay) iff its source does not come first, and a lateral edge taken as feed-forward
+    would push its target a layer deeper (its input then a "skip connection"), so graph order
+    alone (the node names) decided. Ties left change nothing (a layer sees itself only through
+    recurrent edges); a cycle of lateral edges between populations cannot be ordered so."""
+    out = []
+    for h in sorted({hops[k] for k in names}):
+        layer = [k for k in names if hops[k] == h]
+        feeds = {k: {pr.dst for pr in projections if pr.src == k and pr.dst != k and pr.dst in layer}
+                 for k in layer}
+        placed = []
+        while len(placed) < len(layer):
+            ready = [k for k in layer if k not in placed and feeds[k] <= set(placed)]
+            if not ready:   # every population left feeds another one left: follow that to a cycle
+                path = [next(k for k in layer if k not in placed)]
+                while path.count(path[-1]) < 2:
+                    path.append(min(feeds[path[-1]] - set(placed), key=layer.index))
+                cyc = path[path.index(path[-1]):]
+                raise UserError(f"node {cyc[0]!r}: lateral edges between populations of the same layer "
+                                f"(depth {h}) form a cycle {' -> '.join(map(repr, cyc))}; neuromap runs a lateral "
+                                "edge with one step of delay, and supports lateral edges between populations "
+                                "only without such a cycle (a population onto itself is fine)")
+            placed.append(ready[0])
+        out += placed
+    return out
 
 
 class _Cycle(Exception):

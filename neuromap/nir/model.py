@@ -21,19 +21,34 @@ def is_network_model(model_dir) -> bool:
     return (Path(model_dir) / NETWORK_FILE).is_file()
 
 
-def _config(info: dict, net, *, and_block: int | None, roi) -> "object":
+def _exported_model(graph) -> dict:
+    """The model parameters in the metadata ``neuromap_model`` of a graph neuromap exported (a JSON
+    object), {} for a foreign graph. Refused when it is anything else: nir gives back whatever the
+    writer stored, and a number or a list there would be ignored or fail as a traceback."""
+    from neuromap.nir.import_ import _meta
+
+    v = _meta(graph).get("neuromap_model")
+    if v is None:
+        return {}
+    if not isinstance(v, str):
+        raise UserError(f"graph metadata 'neuromap_model' must be a JSON object (a string), got {type(v).__name__}")
+    try:
+        src = json.loads(v)
+    except ValueError:
+        raise UserError("graph metadata 'neuromap_model' is not JSON") from None
+    if not isinstance(src, dict):
+        raise UserError(f"graph metadata 'neuromap_model' must be a JSON object, got JSON {type(src).__name__}")
+    return src
+
+
+def _config(info: dict, net, *, and_block: int | None, roi, exported: dict | None = None) -> "object":
     from neuromap.config import load_model, model_from_dict
 
     base = load_model("hexapod_gait").to_dict()
-    md = info.get("metadata", {})
-    if isinstance(md.get("neuromap_model"), str):  # a graph neuromap exported: its framing and student
-        try:
-            src = json.loads(md["neuromap_model"])
-        except ValueError:
-            raise UserError("graph metadata 'neuromap_model' is not JSON") from None
-        for k in ("roi", "roi_size", "cpg_cycle", "hip_amplitude", "lift_amplitude", "name"):
-            if k in src:
-                base[k] = src[k]
+    src = exported or {}   # a graph neuromap exported: its framing and student
+    for k in ("roi", "roi_size", "cpg_cycle", "hip_amplitude", "lift_amplitude", "name"):
+        if k in src:
+            base[k] = src[k]
     shp = info["network_input_shape"]
     if len(shp) == 3 and shp[0] == 1:
         h, w = shp[1], shp[2]
@@ -43,6 +58,11 @@ def _config(info: dict, net, *, and_block: int | None, roi) -> "object":
         h = w = math.isqrt(shp[0])
     else:
         raise UserError(f"graph: input shape {info['input_shape']} is not one binary image (1, H, W)")
+    if h != w:  # ModelConfig frames a square ROI (n_inputs = (roi width / and_block)^2): H x W could not run
+        after = f", {h}x{w} after its Andpool" if info["andpool_block"] else ""
+        raise UserError(f"graph: input {tuple(info['input_shape'])}{after} is not square; neuromap runs a network "
+                        "on a square region of interest (--roi X,Y,S,S or auto), so only square inputs "
+                        "(1, N, N) are supported")
     b = info["andpool_block"] or and_block or base["and_block"]
     if info["andpool_block"] and and_block and and_block != info["andpool_block"]:
         raise UserError(f"--and-block {and_block}: the graph has its own Andpool of block {info['andpool_block']}")
@@ -55,9 +75,14 @@ def _config(info: dict, net, *, and_block: int | None, roi) -> "object":
     if roi is not None:
         base["roi"] = list(roi) if roi != "auto" else "auto"
     if base["roi"] == "auto":
-        if h != w:
-            raise UserError(f"graph input {h}x{w} is not square: give --roi X,Y,W,H")
         base["roi_size"] = h * b
+        # an auto ROI may take its Andpool block from the robot's extent (auto_pool), keeping the
+        # image input_side square: that side must be the graph's (the default 60 gave other sides
+        # an input count the graph does not take), and a block that is part of the graph (its own
+        # Andpool) or was given with --and-block is not to be replaced at run time
+        base["input_side"] = h
+        if info["andpool_block"] or and_block:
+            base["auto_pool"] = False
     elif isinstance(base["roi"], (list, tuple)) and (base["roi"][3] // b, base["roi"][2] // b) != (h, w):
         raise UserError(f"roi {base['roi']} with and_block {b} gives {base['roi'][3] // b}x{base['roi'][2] // b} "
                         f"inputs; the graph takes {h}x{w}")
@@ -81,7 +106,7 @@ def import_to_dir(path, out_dir, *, dt: float | None = None, and_block: int | No
 
     graph = read_graph(path)
     net, info = network_from_graph(graph, dt=dt)
-    cfg = _config(info, net, and_block=and_block, roi=roi)
+    cfg = _config(info, net, and_block=and_block, roi=roi, exported=_exported_model(graph))
     info["loihi_mapping"] = describe(net)
     info["source"] = str(path)
     info["and_block"] = cfg.and_block
@@ -102,7 +127,7 @@ def load_network_model(model_dir):
     if not (d / "model.toml").is_file():
         raise UserError(f"{d}: model directory lacks model.toml")
     cfg = load_model(d / "model.toml")
-    net, _ = network_from_graph(read_graph(d / NETWORK_FILE), dt=cfg.dt)
+    net, _ = network_from_graph(read_graph(d / NETWORK_FILE), dt=cfg.dt, dt_source=f"{d / 'model.toml'}: dt")
     if net.n_inputs != cfg.n_inputs:
         raise UserError(f"{d}: network.nir takes {net.n_inputs} inputs, model.toml gives {cfg.n_inputs}")
     return cfg, net
