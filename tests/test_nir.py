@@ -346,19 +346,19 @@ def _bad_graphs():
                                edges=[("i", "a"), ("a", "n"), ("n", "o")], metadata={}, type_check=False), "dt"
 
 
-def _lif_graph(md=None, lif_md=None, shape=(1, 60, 60)):
+def _lif_graph(md=None, lif_md=None, shape=(1, 60, 60), n=6):
     """Input (1, 60, 60) -> Flatten -> Affine(6 x 3600) -> LIF(6) -> Output: a foreign graph the
     model config accepts (six output neurons), with the given graph and neuron metadata."""
     import nir
 
     n_in = int(np.prod(shape))
-    w = np.random.default_rng(0).uniform(0, 0.3, (6, n_in)) * (np.random.default_rng(1).random((6, n_in)) < 0.2)
+    w = np.random.default_rng(0).uniform(0, 0.3, (n, n_in)) * (np.random.default_rng(1).random((n, n_in)) < 0.2)
     nodes = {"input": nir.Input(input_type={"input": np.array(shape)}),
              "flat": nir.Flatten(input_type={"input": np.array(shape)}, start_dim=0),
-             "fc": nir.Affine(weight=w, bias=np.zeros(6)),
-             "lif": nir.LIF(tau=np.full(6, 0.2), r=np.ones(6), v_leak=np.zeros(6), v_threshold=np.ones(6),
-                            v_reset=np.zeros(6), metadata=lif_md or {}),
-             "output": nir.Output(output_type={"output": np.array([6])})}
+             "fc": nir.Affine(weight=w, bias=np.zeros(n)),
+             "lif": nir.LIF(tau=np.full(n, 0.2), r=np.ones(n), v_leak=np.zeros(n), v_threshold=np.ones(n),
+                            v_reset=np.zeros(n), metadata=lif_md or {}),
+             "output": nir.Output(output_type={"output": np.array([n])})}
     return nir.NIRGraph(nodes=nodes, edges=[("input", "flat"), ("flat", "fc"), ("fc", "lif"), ("lif", "output")],
                         metadata={"dt": 0.04} if md is None else md, type_check=False)
 
@@ -380,6 +380,10 @@ def _bad_metadata():
     yield "model-json-number", _lif_graph({"dt": 0.04, "neuromap_model": "5"}), "must be a JSON object, got JSON int"
     # an input the model config cannot frame (n_inputs assumes a square ROI): refused up front
     yield "rect", _lif_graph(shape=(1, 50, 60)), "graph: input (1, 50, 60) is not square"
+    # one output neuron per leg: imitate, validate and the scores read six (3 or 12 crashed imitate)
+    yield "outputs-1", _lif_graph(n=1), "graph: output 'lif' has 1 neuron; neuromap's networks drive the hexapod's 6 legs"
+    yield "outputs-3", _lif_graph(n=3), "graph: output 'lif' has 3 neurons; neuromap's networks drive the hexapod's 6 legs"
+    yield "outputs-12", _lif_graph(n=12), "graph: output 'lif' has 12 neurons"
 
 
 @pytest.mark.parametrize("case", list(_bad_graphs()) + list(_bad_metadata()), ids=lambda c: c[0])

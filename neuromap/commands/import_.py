@@ -11,7 +11,8 @@ def add_parser(sub) -> None:
     p.add_argument("graph", help="the .nir file (HDF5) to read")
     p.add_argument("--out", required=True, help="model directory to write")
     p.add_argument("--dt", type=float, default=None,
-                   help="seconds per step, when the graph's metadata has no 'dt' (neuromap frames are 0.04 s)")
+                   help="seconds per step, when the graph's metadata has no 'dt' (neuromap frames are 0.04 s); "
+                        "a value other than the graph's own dt is refused")
     p.add_argument("--and-block", type=int, default=None,
                    help="Andpool block in front of the graph's input (default 10; refused when the "
                         "graph has its own Andpool)")

@@ -42,7 +42,7 @@ def _exported_model(graph) -> dict:
 
 
 def _config(info: dict, net, *, and_block: int | None, roi, exported: dict | None = None) -> "object":
-    from neuromap.config import load_model, model_from_dict
+    from neuromap.config import N_LEGS, load_model, model_from_dict
 
     base = load_model("hexapod_gait").to_dict()
     src = exported or {}   # a graph neuromap exported: its framing and student
@@ -87,6 +87,10 @@ def _config(info: dict, net, *, and_block: int | None, roi, exported: dict | Non
         raise UserError(f"roi {base['roi']} with and_block {b} gives {base['roi'][3] // b}x{base['roi'][2] // b} "
                         f"inputs; the graph takes {h}x{w}")
     n = net.pop(net.output).n
+    if n != N_LEGS:     # (model_from_dict would refuse it too, without naming the node)
+        raise UserError(f"graph: output {net.output!r} has {n} neuron{'s' * (n != 1)}; neuromap's networks drive "
+                        f"the hexapod's {N_LEGS} legs, one output neuron each (the student, the leg labels and the "
+                        f"gait scores read them so)")
     base.update(name=f"nir:{base.get('name', 'network')}"[:60], dt=net.dt, n_neurons=n,
                 prior_means=[0.0] * n, prior_widths=[0.35] * n, priors="fixed")
     if not base["dt"] < base["tau"] or not base["dt"] < base["tau_ge"]:
