@@ -349,3 +349,17 @@ def test_cli_bad_input_leaves_existing_out_alone(tmp_path, capsys):
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     assert main(["energy", str(run), "--profile", "nope", "--out", str(out)]) == 2
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
+def test_static_notes_say_what_is_counted_and_power_applies_to_the_andpool_leakage(tmp_path):
+    """The notes never tell a run that asked for --static to use --static (TrueNorth's static power
+    is inside its per-event energies); without --static they say the chip's static power is left
+    out while the Andpool logic's leakage is counted, and the power scenario gates that leakage."""
+    c = collect(small_run(tmp_path))
+    tn = account(c, "truenorth", include_static=True)
+    assert not tn.include_static and not any("use --static" in n for n in tn.notes), tn.notes
+    assert any("inside truenorth's per-event energies" in n for n in tn.notes)
+    lo = account(c, "loihi1")
+    assert any("use --static" in n and "leakage of the Andpool logic" in n for n in lo.notes), lo.notes
+    leak = {p: account(c, "loihi1", power=p).summary("run")["andpool_j"] for p in ("always-on", "gated")}
+    assert leak["gated"] < leak["always-on"]

@@ -25,8 +25,9 @@ def add_parser(sub) -> None:
                    help="activity: this-run (the run's counters) or paper-activity (1-3 input spikes and one "
                         "Andpool application per leg movement)")
     p.add_argument("--power", default="always-on",
-                   help="static-power scenario with --static: always-on (whole chip), cores (only the used cores), "
-                        "gated (chip off between frames)")
+                   help="how the logic is powered: always-on (all the time), cores (only the used cores), gated "
+                        "(only for its busy time per frame, the profile's [timing] step_time); it applies to the "
+                        "leakage of the Andpool logic, and with --static to the chip's static power")
     p.add_argument("--stages", default=None,
                    help="comma-separated stages the profile must price (ingestion,andpool,snn,io): a profile that "
                         "lacks one is an error")

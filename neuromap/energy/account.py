@@ -357,8 +357,10 @@ def account(counters: Counters, profile: Profile | str, *, include_static: bool 
                      f"({static.energy_j:.3g} J over the run at {static.unit_j:g} W)")
     if static is None and inc:
         notes.append(f"profile {profile.name} gives no static power: static_j = 0")
-    if not inc:
-        notes.append("dynamic energy only: static (leakage, clock, idle) power is not counted (use --static)")
+    if not inc and not include_static:
+        notes.append("the chip's static power (its leakage, clock and idle power) is not counted (use --static); "
+                     "the leakage of the Andpool logic and the bitmap, where the profile prices them, is, in their "
+                     f"stages (power scenario {power})")
     elif profile.static is not None:
         notes.append("INCLUDES STATIC POWER (a whole-chip idle figure, see its source and range)")
     if c.phase == "train" and any(l.counter == "synapse_updates" for l in lines):

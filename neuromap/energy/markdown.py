@@ -27,7 +27,8 @@ def energy_markdown(energies: dict, sanafe=None, *, scenario: str = "this-run", 
     elif first.include_static:
         out += ["**INCLUDES STATIC POWER** (a whole-chip idle figure: see its source and range below).", ""]
     else:
-        out += ["Chip static power is **not** counted (leakage of the 14 nm Andpool and bitmap is, in their stages).", ""]
+        out += ["Chip static power is **not** counted (`--static` adds it); the leakage of the Andpool logic and the "
+                "bitmap is, in their stages, where this profile prices them.", ""]
     out += [f"Activity scenario: **{scenario}**; power scenario: **{power}**. Stages this profile prices: "
             f"{', '.join(p.groups)}; not priced: {', '.join(g for g in GROUPS if g not in p.groups) or 'none'}.", ""]
     for phase, e in energies.items():
