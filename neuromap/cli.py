@@ -34,8 +34,9 @@ COMMANDS = ("synth", "info", "train", "imitate", "validate", "energy", "report",
             "export", "import")
 #: Command -> module in neuromap.commands, where the command name is a Python keyword.
 MODULES = {"import": "import_"}
-#: Commands that read event recordings (they take --sensor and --t0).
-READERS = ("synth", "info", "train", "imitate", "validate")
+#: Commands that read event recordings (they take --sensor and --t0). Not synth: it renders with its
+#: robot's sensor from t = 0, or re-cuts a recording as it is (and refuses both options, saying so).
+READERS = ("info", "train", "imitate", "validate")
 
 
 class _Parser(argparse.ArgumentParser):

@@ -4,9 +4,16 @@ Writes OUT (.npz or .csv, by extension) and ``<stem>.truth.json`` beside it (whi
 the robot's pose, every parameter used). With ``--recut-from REC`` it makes a test recording the
 paper's way instead: REC (with its truth file) is cut into per-leg pieces that are reordered into
 ``--gait`` and OR-superimposed where legs move together.
+
+A re-cut takes REC's rendering as it is (its robot, pose, noise, timing and sensor), so the
+rendering options are refused with it rather than ignored. synth takes no ``--sensor`` or ``--t0``
+(the options of the commands that read a recording): the sensor is the robot's, the time origin
+t = 0 (a re-cut keeps REC's times, to which its truth file refers); given, they are refused,
+saying what to use instead.
 """
 from __future__ import annotations
 
+import argparse
 import math
 import sys
 from pathlib import Path
@@ -21,7 +28,7 @@ def add_parser(sub) -> None:
     p.add_argument("--gait", default="train",
                    help='train, tripod, wave, ripple or a sequence like "1,3,5|2,4,6" (default: train)')
     p.add_argument("--loops", type=int, default=1, help="repetitions of the gait (default 1)")
-    p.add_argument("--seed", type=int, default=0,
+    p.add_argument("--seed", type=int, default=None,
                    help="random seed; same seed, same recording (and, with --robot random, same robot) (default 0)")
     p.add_argument("--robot", default=None, metavar="random|NAME|FILE.toml",
                    help="the robot to render: 'random' draws one from models/robots/population.toml with --seed, "
@@ -29,7 +36,8 @@ def add_parser(sub) -> None:
     p.add_argument("--noise-hz", type=float, default=None,
                    help="background activity per pixel, Hz, both polarities (default 0.1)")
     p.add_argument("--centre", "--center", default=None, metavar="X,Y",
-                   help="body centre on the 1280x800 sensor in pixels (default: sensor centre)")
+                   help="body centre on the sensor in pixels (1280x800 unless --robot has another; "
+                        "default: sensor centre)")
     p.add_argument("--rotation", type=float, default=None, metavar="DEG",
                    help="heading in degrees, pixel axes: positive turns the robot clockwise on screen (default 0)")
     p.add_argument("--cycle", type=float, default=None, metavar="S", help="one leg's CPG cycle, s (default 1.2)")
@@ -39,9 +47,39 @@ def add_parser(sub) -> None:
     p.add_argument("--even-lighting", action="store_true", help="no vignetting or light gradient")
     p.add_argument("--no-hot-pixels", action="store_true", help="no hot pixels")
     p.add_argument("--recut-from", default=None, metavar="REC",
-                   help="re-cut this recording (it needs its .truth.json) into --gait instead of rendering")
+                   help="re-cut this recording (it needs its .truth.json) into --gait instead of rendering; "
+                        "it keeps REC's rendering (robot, pose, noise, timing, sensor): only --gait, --loops and "
+                        "--preview go with it")
     p.add_argument("--preview", default=None, metavar="PNG", help="also save the preview figure there")
+    # the read options of the other commands: not synth's, refused with a word on what to use instead
+    p.add_argument("--sensor", dest="refused_sensor", default=None, help=argparse.SUPPRESS)
+    p.add_argument("--t0", dest="refused_t0", default=None, help=argparse.SUPPRESS)
     p.set_defaults(func=run)
+
+
+#: synth's options that shape a rendering (attribute, option): a re-cut cannot apply them.
+RENDERING = (("robot", "--robot"), ("seed", "--seed"), ("noise_hz", "--noise-hz"), ("centre", "--centre"),
+             ("rotation", "--rotation"), ("cycle", "--cycle"), ("pause", "--pause"), ("no_texture", "--no-texture"),
+             ("even_lighting", "--even-lighting"), ("no_hot_pixels", "--no-hot-pixels"))
+
+
+def refuse_unused(args) -> None:
+    """UserError for an option synth would otherwise ignore: ``--sensor``, ``--t0``, and the
+    rendering options with ``--recut-from``."""
+    if args.refused_sensor is not None:
+        raise UserError("synth takes no --sensor: a rendered recording has its robot's sensor (sensor = "
+                        "[W, H] in the [camera] table of a --robot FILE.toml; default 1280x800) and a re-cut "
+                        "keeps REC's")
+    if args.refused_t0 is not None:
+        raise UserError("synth takes no --t0: it writes recordings timed from t = 0 and a re-cut keeps REC's "
+                        "times, to which its truth file refers (--t0 is for the commands that read a recording: "
+                        "info, train, imitate, validate)")
+    if args.recut_from:
+        given = [opt for name, opt in RENDERING if getattr(args, name) not in (None, False)]
+        if given:
+            raise UserError(f"{', '.join(given)} cannot apply to a re-cut: --recut-from takes REC's rendering "
+                            f"(robot, pose, noise, timing) as it is; render a recording with "
+                            f"{'them' if len(given) > 1 else 'it'} (without --recut-from) and re-cut that")
 
 
 def parse_centre(text):
@@ -69,7 +107,7 @@ def _robot(args):
     if args.robot is None:
         rob = Robot()
     elif args.robot == "random":
-        rob = draw_robot(args.seed)
+        rob = draw_robot(args.seed or 0)
     else:
         rob = load_robot(args.robot)
     kw = {}
@@ -96,6 +134,8 @@ def run(args) -> int:
     from neuromap.events.io import format_for
     from neuromap.events.synth import gaits
 
+    refuse_unused(args)
+    seed = 0 if args.seed is None else args.seed
     out = Path(args.out)
     fmt = format_for(out)
     if fmt.write is None:
@@ -107,8 +147,8 @@ def run(args) -> int:
         raise UserError(f"--loops must be >= 1, got {args.loops}")
     if args.noise_hz is not None and (not math.isfinite(args.noise_hz) or args.noise_hz < 0):
         raise UserError(f"--noise-hz must be a non-negative number, got {args.noise_hz:g}")
-    if args.seed < 0:
-        raise UserError(f"--seed must be >= 0, got {args.seed}")
+    if seed < 0:
+        raise UserError(f"--seed must be >= 0, got {seed}")
     if args.rotation is not None and not math.isfinite(args.rotation):
         raise UserError(f"--rotation must be finite, got {args.rotation}")
     for name in ("cycle", "pause"):
@@ -119,7 +159,7 @@ def run(args) -> int:
     from neuromap.workflows.synth import synth_to_file
 
     rob = _robot(args)
-    rec, truth, tpath = synth_to_file(out, g, loops=args.loops, seed=args.seed, robot=rob,
+    rec, truth, tpath = synth_to_file(out, g, loops=args.loops, seed=seed, robot=rob,
                                       recut_from=args.recut_from, preview=args.preview)
     dur = rec.duration_us / 1e6
     if args.robot and not args.recut_from:

@@ -18,7 +18,9 @@ def synth_to_file(out, gait, *, loops: int = 1, seed: int = 0, noise_hz: float =
     ``.truth.json`` (and the preview PNG). Returns (recording, truth, truth path).
     ``robot``: a :class:`~neuromap.events.synth.robot.Robot` to render (its timing, appearance,
     camera and pose replace the keyword arguments above; ``train`` = one leg at a time in its
-    leg order); the truth then records it."""
+    leg order); the truth then records it. A re-cut uses only ``gait``, ``loops`` and ``preview``
+    (the recording's rendering is taken as it is; ``neuromap synth`` refuses the other options
+    with ``--recut-from``)."""
     from neuromap.events.io import read_recording, write_recording
     from neuromap.events.synth import gaits
     from neuromap.events.truth import load_truth, truth_path

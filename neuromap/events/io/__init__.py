@@ -124,7 +124,8 @@ class Source:
     layout in shared memory: a batch that fills one output chunk is checked in place and yielded
     as it lies, no copy; any other is packed from its ``cols``); the registry validates, shifts
     and re-batches them. ``quick()`` may return a dict with ``n_events``, ``t_first`` and
-    ``t_last`` read cheaply (headers, dataset shapes, first/last element); None means "stream it".
+    ``t_last`` read cheaply (headers, dataset shapes, first/last element), and ``xy_first``,
+    ``xy_last`` where it reads those (checked against the sensor); None means "stream it".
     ``close()`` releases what ``open`` acquired (a decoder process, a file handle).
     """
 
@@ -147,7 +148,8 @@ class Source:
 @dataclass(frozen=True)
 class Format:
     """A file format: extensions, an ``open(path) -> Source``, a ``sniff(head_bytes) -> bool``
-    confirming the file's own header, and optional writers."""
+    confirming the file's own header (``why_not(head_bytes)``: what is wrong with a head it
+    refused, in words, or None for the generic message), and optional writers."""
 
     name: str
     extensions: tuple[str, ...]
@@ -156,6 +158,7 @@ class Format:
     sniff: Optional[Callable[[bytes], bool]] = None
     write_stream: Optional[Callable[[Path, Iterable[np.ndarray], tuple[int, int], Optional[int]], None]] = None
     description: str = ""
+    why_not: Optional[Callable[[bytes], Optional[str]]] = None
 
     def read(self, path: str | os.PathLike) -> Recording:
         """The whole recording (validated); same as :func:`read_recording`."""
@@ -212,6 +215,9 @@ def _open_source(path: str | os.PathLike) -> tuple[Format, Source]:
     if fmt.sniff is not None and not _safe_sniff(fmt, head):
         others = [f.name for f in dict.fromkeys(_FORMATS.values()) if f is not fmt and _safe_sniff(f, head)]
         hint = f"; its header looks like {others[0]}" if others else ""
+        why = None if others or fmt.why_not is None else fmt.why_not(head)
+        if why:
+            raise UserError(f"{path}: {why}")
         raise UserError(f"{path}: not a valid {fmt.name} file (wrong magic/header for {fmt.description or fmt.name}{hint})")
     with reworded(path, fmt.name):
         src = fmt.open(path)
@@ -317,12 +323,22 @@ def _scan_extent(src: Source, path) -> tuple[int, int, int]:
                 raw = raw.cols if isinstance(raw, Batch) else raw
                 x, y = (raw[1], raw[2]) if isinstance(raw, tuple) else (raw["x"], raw["y"])
                 if len(x):
+                    _check_coordinates(path, n, x, y)
                     mx = max(mx, int(x.max()))
                     my = max(my, int(y.max()))
                     n += len(x)
         finally:
             src.close()
     return mx, my, n
+
+
+def _check_coordinates(path, offset: int, x, y) -> None:
+    """Refuse a coordinate no sensor has (before a sensor size is made of it), naming the event."""
+    for name, a in (("x", x), ("y", y)):
+        if a.min() < 0 or a.max() > 65535:
+            j = int(np.argmax((a < 0) | (a > 65535)))
+            raise UserError(f"{path}: event {offset + j} has {name} = {a[j].item()}: coordinate {name} outside "
+                            f"0..65535 (the largest sensor neuromap reads is 65536x65536)")
 
 
 # ---------------------------------------------------------------------------------- streaming
@@ -758,6 +774,10 @@ def probe(path: str | os.PathLike, *, check: bool = False, sensor=None, t0: Opti
                             f"time-sorted recordings")
         if t1 >= MAX_SPAN_US:
             raise _span_error(path, n - 1, t1 + shift)
+        W, H = stream.sensor_size
+        for i, xy in ((0, info.get("xy_first")), (n - 1, info.get("xy_last"))):
+            if xy is not None and (int(xy[0]) >= W or int(xy[1]) >= H):   # as --check would say
+                raise UserError(f"{path}: event {i} at (x={int(xy[0])}, y={int(xy[1])}) is outside the {W}x{H} sensor")
         duration = duration if duration is not None else t1 + 1
         if duration <= t1:
             raise UserError(f"{path}: stored duration {duration} us ends before the last event at {t1} us")
@@ -845,6 +865,8 @@ def to_events(t, x, y, p, *, source: str) -> np.ndarray:
     ``np.isin`` (5x faster on 1 M events); anything unusual (floats, other shapes, values out of
     range) goes through ``make_events`` itself, for its checks and messages."""
     cols = [np.asarray(a) for a in (t, x, y, p)]
+    if cols[0].dtype.kind == "f" and cols[0].ndim == 1:
+        _check_float_t(cols[0], source)
     if (any(a.ndim != 1 or a.dtype.kind not in "biu" for a in cols)
             or len({a.shape[0] for a in cols}) != 1):
         return make_events(t, x, y, p, source=source)
@@ -863,6 +885,17 @@ def to_events(t, x, y, p, *, source: str) -> np.ndarray:
     out["y"] = cols[2]
     out["p"] = cols[3] if pmin >= 0 else (cols[3] > 0)
     return out
+
+
+def _check_float_t(t: np.ndarray, source: str) -> None:
+    """Refuse float timestamps that are not whole microseconds, saying when they look like seconds."""
+    whole = np.isfinite(t) & (t == np.round(t))
+    if whole.all():
+        return
+    secs = np.isfinite(t).all() and np.abs(t).max() < 1e5
+    hint = ": these look like seconds (all below 1e5, with fractions); store round(t * 1e6) as integers"
+    raise UserError(f"{source}: field 't' must hold integers, microseconds; got {t.dtype} values such as "
+                    f"{float(t[np.argmin(whole)])!r}{hint if secs else ''}")
 
 
 _loaded = False

@@ -3,7 +3,8 @@
 An optional first comment line ``# sensor_size=W,H duration_us=D events=N`` carries the geometry,
 the duration and the event count (so that a file cut at a line end is caught); without it the
 sensor is taken to be the CeleX-5's 1280x800. Columns may come in any order; other columns
-are ignored.
+are ignored. Fields are separated by commas: a file separated by tabs, semicolons or spaces, or a
+sensor line that is not whole pixels (``640.5,480``, ``640x480``), is refused saying so.
 
 Three readers, each taking over from the first row the one before it cannot read plainly, so that
 the events are the same whichever reads them and errors name the row:
@@ -51,11 +52,33 @@ def sniff(head: bytes) -> bool:
     return first.startswith("#") or "," in first
 
 
-def _first_line(path: Path) -> str:
+#: Separators people use in place of the comma, by name (a message says which one a file uses).
+_OTHER_SEPARATORS = (("\t", "tabs"), (";", "semicolons"), ("|", "vertical bars"), (" ", "spaces"))
+
+
+def why_not(head: bytes):
+    """Why text that :func:`sniff` refused is no CSV recording (the registry's message), or None
+    for what is not text at all: neuromap's CSV separates fields by commas."""
+    if b"\x00" in head:
+        return None
+    text = head.decode("utf-8", errors="replace").lstrip("\ufeff").lstrip()
+    return _no_commas(text.split("\n", 1)[0].rstrip("\r"))
+
+
+def _no_commas(line: str, which: str = "first line") -> str:
+    """The message for a header line without a comma: the separator it uses, where it shows one."""
+    seen = next((name for sep, name in _OTHER_SEPARATORS if sep in line.strip()), None)
+    how = f"is separated by {seen}" if seen else "holds no comma"
+    return (f"not a valid csv file: fields must be separated by commas (a header t,x,y,p, after an optional "
+            f"'# sensor_size=W,H' line); its {which} {line[:40]!r} {how}")
+
+
+def _first_lines(path: Path) -> tuple[str, str]:
+    """The file's first line and the one after it (the header, after a comment line)."""
     try:
         with open(path, "rb") as f:
-            raw = f.readline(4096)
-        return raw.decode("utf-8").lstrip("\ufeff")
+            raw, second = f.readline(4096), f.readline(4096)
+        return raw.decode("utf-8").lstrip("\ufeff"), second.decode("utf-8", errors="replace")
     except UnicodeDecodeError:
         raise UserError(f"{path}: not a UTF-8 text CSV file") from None
 
@@ -307,14 +330,22 @@ def _chunks(path: Path, n: int, skip_rows: int = 0):
 
 
 def open_csv(path: Path) -> Source:
-    first = _first_line(path)
+    first, second = _first_lines(path)
     sensor, duration, from_file = CELEX5_SENSOR, None, False
     m = _META.match(first)
+    if m and first[m.end():m.end() + 1].strip():
+        m = None     # "640.5,480", "640x480": not the W,H of whole pixels
+    if m is None and re.match(r"#\s*sensor_size\s*=", first):
+        raise UserError(f"{path}: its first line {first.strip()[:60]!r} must read '# sensor_size=W,H' (whole "
+                        f"pixels, e.g. 640,480), optionally followed by 'duration_us=D events=N' (whole numbers)")
+    skip = 1 if first.lstrip().startswith("#") else 0
+    header = (second if skip else first).rstrip("\r\n")
+    if header.strip() and not header.lstrip().startswith("#") and "," not in header:
+        raise UserError(f"{path}: {_no_commas(header, 'header line' if skip else 'first line')}")
     if m:
         sensor, from_file = (int(m.group(1)), int(m.group(2))), True
         duration = int(m.group(3)) if m.group(3) else None
     count = int(m.group(4)) if m and m.group(4) else None
-    skip = 1 if first.lstrip().startswith("#") else 0
     return Source("csv", path, sensor, lambda n: _chunks(path, n, skip), sensor_from_file=from_file,
                   duration_us=duration, meta={"source": str(path)}, n_events_stored=count)
 
@@ -344,5 +375,5 @@ def write_stream(path: Path, chunks, sensor_size, duration_us) -> None:
             _write_rows(f, ch)
 
 
-register(Format("csv", (".csv",), open_csv, write, sniff=sniff, write_stream=write_stream,
+register(Format("csv", (".csv",), open_csv, write, sniff=sniff, why_not=why_not, write_stream=write_stream,
                 description="CSV text with a t,x,y,p header"))

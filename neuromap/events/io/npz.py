@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from neuromap.errors import UserError
-from neuromap.events import CELEX5_SENSOR, Recording, make_events
+from neuromap.events import CELEX5_SENSOR, Recording
 from neuromap.events.io import Format, Source, register, to_events
 
 FIELDS = ("t", "x", "y", "p")
@@ -148,6 +148,12 @@ def _small(zf: zipfile.ZipFile, name: str, path: Path):
         m.close()
 
 
+def _whole(a: np.ndarray, name: str, what: str, path: Path) -> None:
+    """Refuse floats that are not whole numbers (``int()`` would cut 640.5 to 640 without a word)."""
+    if a.dtype.kind == "f" and not (np.isfinite(a) & (a == np.round(a))).all():
+        raise UserError(f"{path}: {name} must be {what}, got {a.tolist()}")
+
+
 def _describe(zf: zipfile.ZipFile, path: Path):
     names = {n[:-4] for n in zf.namelist() if n.endswith(".npy")}
     missing = [k for k in FIELDS if k not in names]
@@ -158,12 +164,14 @@ def _describe(zf: zipfile.ZipFile, path: Path):
         s = _small(zf, "sensor_size", path).ravel()
         if s.size != 2:
             raise UserError(f"{path}: sensor_size must hold [width, height]")
+        _whole(s, "sensor_size", "[width, height] in whole pixels", path)
         sensor, from_file = (int(s[0]), int(s[1])), True
     duration = None
     if "duration_us" in names:
         d = _small(zf, "duration_us", path).ravel()
         if d.size != 1:
             raise UserError(f"{path}: duration_us must be one number")
+        _whole(d, "duration_us", "whole microseconds", path)
         duration = int(d[0])
         if duration < 0:
             raise UserError(f"{path}: duration_us is negative")
@@ -250,12 +258,16 @@ def open_npz(path: Path) -> Source:
                 total = t.shape[0]
                 if total == 0:
                     return {"n_events": 0, "t_first": None, "t_last": None}
-                first = int(make_events(t.read(1), *[m.read(1) for m in members[1:]], source=str(path))["t"][0])
+                first = to_events(*[m.read(1) for m in members], source=str(path))
+                last = first
                 if total > 1:
-                    # forward seek: zipfile inflates and discards, memory stays bounded
-                    t.f.seek((total - 2) * t.dtype.itemsize, 1)
-                last = first if total == 1 else int(make_events(t.read(1), [0], [0], [0], source=str(path))["t"][0])
-                return {"n_events": total, "t_first": first, "t_last": last}
+                    for m in members:   # forward seek: zipfile inflates and discards, memory stays bounded
+                        m.f.seek((total - 2) * m.dtype.itemsize, 1)
+                    last = to_events(*[m.read(1) for m in members], source=str(path))
+                # (the registry checks the first and last events' x, y against the sensor)
+                return {"n_events": total, "t_first": int(first["t"][0]), "t_last": int(last["t"][0]),
+                        "xy_first": (int(first["x"][0]), int(first["y"][0])),
+                        "xy_last": (int(last["x"][0]), int(last["y"][0]))}
             finally:
                 for m in members:
                     m.close()
