@@ -164,6 +164,21 @@ def test_info_refuses_a_sensor_its_first_or_last_event_is_outside_of(tmp_path, c
     assert rc == 0 and "400x300 (--sensor)" in out, err
 
 
+@pytest.mark.parametrize("ext", (".h5", ".csv"))
+def test_info_refuses_a_sensor_the_last_event_is_outside_of_in_other_formats(tmp_path, capsys, ext):
+    """HDF5 reads its first and last events cheaply too; CSV streams (its --sensor is checked on
+    every event)."""
+    from neuromap.events import Recording, make_events
+    from neuromap.events.io import write_recording
+
+    p = tmp_path / f"r{ext}"
+    write_recording(Recording(make_events([10, 20, 30], [5, 1, 50], [5, 1, 120], [1, 0, 1]), (346, 260), None), p)
+    rc, out, err = _cli(capsys, "info", p)
+    assert rc == 0 and "346x260" in out, err
+    line = _refused(*_cli(capsys, "info", p, "--sensor", "100x100")[::2])
+    assert "100x100" in line and ("event 2" in line or "x=50" in line or "120" in line), line
+
+
 def test_info_refuses_a_file_sensor_its_last_event_is_outside_of(tmp_path, capsys):
     p = _npz(tmp_path / "r.npz", [10, 20], [1, 64], [1, 5], sensor_size=[64, 48])
     line = _refused(*_cli(capsys, "info", p)[::2])

@@ -2,7 +2,7 @@
 
 An optional first comment line ``# sensor_size=W,H duration_us=D events=N`` carries the geometry,
 the duration and the event count (so that a file cut at a line end is caught); without it the
-sensor is taken to be the CeleX-5's 1280x800. Columns may come in any order; other columns
+sensor comes from the events, with a warning (``neuromap.events.io``). Columns may come in any order; other columns
 are ignored. Fields are separated by commas: a file separated by tabs, semicolons or spaces, or a
 sensor line that is not whole pixels (``640.5,480``, ``640x480``), is refused saying so.
 

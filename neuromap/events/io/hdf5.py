@@ -260,8 +260,10 @@ def decode(path: str, chunk: int, slots=None):
         info = {"layout": lay.kind, "n": lay.n, "sensor": list(sensor) if sensor else None, "duration": duration,
                 "t_first": None, "t_last": None}
         if lay.n:
-            info["t_first"] = int(lay.read(0, 1)["t"][0])
-            info["t_last"] = int(lay.read(lay.n - 1, lay.n)["t"][0])
+            first, last = lay.read(0, 1), lay.read(lay.n - 1, lay.n)
+            info["t_first"], info["t_last"] = int(first["t"][0]), int(last["t"][0])
+            info["xy_first"] = [int(first["x"][0]), int(first["y"][0])]
+            info["xy_last"] = [int(last["x"][0]), int(last["y"][0])]
         yield info
         direct = slots is not None and lay.integer()
         if direct:
@@ -289,7 +291,8 @@ def open_hdf5(path: Path) -> Source:
         yield from (a for a in gen if not isinstance(a, dict))
 
     def quick():
-        return {"n_events": info["n"], "t_first": info["t_first"], "t_last": info["t_last"]}
+        return {"n_events": info["n"], "t_first": info["t_first"], "t_last": info["t_last"],
+                "xy_first": info.get("xy_first"), "xy_last": info.get("xy_last")}
 
     return Source("hdf5", path, sensor or CELEX5_SENSOR, chunks, sensor_from_file=sensor is not None,
                   duration_us=info["duration"], meta={"source": str(path), "encoding": info["layout"]},
