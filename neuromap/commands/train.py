@@ -54,17 +54,43 @@ def run(args) -> int:
 
     print(label_lines(res.label_report), file=sys.stderr)
     if res.iterations_to_converge is None:
-        last = res.per_loop[-1] if res.per_loop else {}
-        why = (f"last pass: {last.get('hits')}/{last.get('movements')} movements hit, "
-               f"{last.get('false_spikes')} false spikes")
         kept = f"wrote {args.out} anyway (--allow-unconverged)" if args.allow_unconverged else \
             f"nothing written to {args.out}; --allow-unconverged keeps the weights"
-        print(f"error: training did not converge in {res.loops} loops ({why}); {kept}. Check the labels above "
-              f"(--labels truth tells a labelling failure from a learning one)", file=sys.stderr)
+        print(f"error: training did not converge in {res.loops} loops ({unconverged_reason(res)}); {kept}",
+              file=sys.stderr)
         return UNCONVERGED_EXIT
     print(f"trained on {args.recording}: converged at loop {res.iterations_to_converge}; wrote {args.out}",
           file=sys.stderr)
     return 0
+
+
+def unconverged_reason(res) -> str:
+    """Why the last pass was not correct, naming the cause (``neuromap.task.training`` module doc):
+    second spikes of the right neuron inside its own movement (movements longer than the refractory
+    period) are told apart from misses and other false spikes, and the labels are blamed only when
+    they came from the estimator."""
+    last = res.per_loop[-1] if res.per_loop else {}
+    mv, hits, false = last.get("movements", 0), last.get("hits", 0), last.get("false_spikes", 0)
+    rep = last.get("repeat_spikes", 0)
+    per = last.get("repeat_spikes_per_leg") or []
+    tm = res.timing or {}
+    why = f"last pass: {hits}/{mv} movements hit, {false} false spikes"
+    if rep:
+        legs = ", ".join(f"leg {k}: {n}" for k, n in enumerate(per, 1) if n)
+        why += f", {rep} of them a second spike of the right neuron within its own movement ({legs})"
+        if tm.get("movements_longer_than_refractory"):
+            why += (f": {tm['movements_longer_than_refractory']} of the {tm['movements']} movements (the longest "
+                    f"{tm['longest_movement_s']:.2f} s, each scored until {tm['latency_s']:g} s after its end) last "
+                    f"longer than the model's {tm['refractory_s']:g} s refractory period, so a neuron is ready to fire "
+                    f"again while its leg is still moving; the model gives one spike per movement only for "
+                    f"movements shorter than its refractory period: record faster leg movements or use a model "
+                    f"with a longer refractory (--config)")
+    if hits < mv or false > rep:
+        if res.label_report.get("source") == "truth":
+            why += "; the labels are the ground truth, so this is not a labelling failure"
+        else:
+            why += ". Check the labels above (--labels truth tells a labelling failure from a learning one)"
+    return why
 
 
 def label_lines(rep: dict) -> str:
@@ -73,8 +99,20 @@ def label_lines(rep: dict) -> str:
                      + ("" if d.get("confidence") is None else f"/{d['confidence']:.2f}")
                      for d in rep.get("per_leg", []))
     out = f"labels ({rep.get('source')}) per leg (movements/frames/confidence): {legs}"
-    if rep.get("movement_accuracy") is not None:
-        out += (f"\nagainst the ground truth: {rep['movements_right']}/{rep['movements']} movements and "
-                f"{rep['frame_accuracy']:.1%} of labelled lit frames right "
-                f"(training.json 'labels' has the confusion matrix)")
+    if rep.get("movement_accuracy") is None:
+        return out
+    n_unseen = rep.get("movements_unseen", 0)
+    unseen = ""
+    if n_unseen:
+        unseen = (f"{n_unseen} of the {rep['movements']} movements (leg{'s' if len(rep['unseen_legs']) > 1 else ''} "
+                  f"{', '.join(map(str, rep['unseen_legs']))}) lit no I10 pixel, so their neurons cannot learn them "
+                  f"(the region of interest or the Andpool block misses them: training.json 'pooling')")
+    if rep.get("source") == "truth":
+        out += (f"\nthe labels are the ground truth: {rep['movements_right']}/{rep['movements']} movements lit I10 "
+                f"and carry their leg's label" + (f"; {unseen}" if unseen else ""))
+        return out
+    frames = "no" if rep.get("frame_accuracy") is None else f"{rep['frame_accuracy']:.1%} of"
+    out += (f"\nagainst the ground truth: {rep['movements_right']}/{rep['movements']} movements and "
+            f"{frames} labelled lit frames right (training.json 'labels' has the confusion matrix)"
+            + (f"; {unseen}" if unseen else ""))
     return out

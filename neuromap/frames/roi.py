@@ -11,32 +11,54 @@ must lie inside the sensor, and for the SNN w and h must be multiples of the And
    frame like any other (for a frame stack: the number of frames in which it is lit);
 2. hot pixels removed: :math:`A' = \mathrm{median}_{3\times3}(A)`; an isolated pixel (or a pair)
    that fires all the time vanishes, an extended moving object keeps its shape;
-3. background noise removed at the scale of the pooling block: the sums :math:`G` of A' over
-   ``block x block`` cells are compared with their own robust spread (median :math:`m_G`,
-   :math:`s_G = 1.4826\,\mathrm{MAD}(G)`, at least :math:`\sqrt{m_G}`); cells with
-   :math:`G > m_G + 4 s_G` are active, :math:`E_G = \max(G - m_G - 4 s_G, 0)`. Summing over a
-   cell averages pixel noise away (10x10 independent pixels: a tenth of the relative spread), so
-   the moving robot stands out even where background noise lights a fifth of all pixels in every
-   frame (5 Hz per pixel at 40 ms frames; tested);
-4. the densest window: the ``size/block``-cell square window of largest total :math:`E_G` (so
-   scattered residual noise or weaker motion far from the robot cannot pull it away);
+3. background noise removed: the means :math:`S` of :math:`A' - \mathrm{median}(A')` over a
+   sliding ``16 x 16`` px window (:data:`EXTENT_WINDOW`) are compared with their own robust spread
+   (median :math:`m_S`, :math:`s_S = 1.4826\,\mathrm{MAD}(S)`, at least the Poisson spread
+   :math:`\sqrt{\mathrm{median}(A')}/16`); pixels with :math:`S > m_S + 4 s_S` are active, with the
+   excess :math:`E = \max(S - m_S - 4 s_S, 0)`. Averaging over a window averages pixel noise away
+   (256 independent pixels: a sixteenth of the relative spread), so the moving robot stands out
+   even where background noise lights a fifth of all pixels in every frame (5 Hz per pixel at
+   40 ms frames; tested). The window is fixed in pixels, not the Andpool block: the per-pixel
+   noise rates differ (the synth's log-normal spread, a real sensor's fixed pattern), so the
+   background's spread grows with the recording's length while the robot adds a fixed number of
+   lit frames per movement; a long, sparse recording (slow cycles, long pauses) on a small sensor
+   left only the tip of one foot above the background of 8x8 or block-sized cells (issue:
+   population seed 19 at cycle 2 s, pause 3 s: 3 cells, a 28.8 px extent, a 60x60 region in a
+   corner);
+4. the densest window: the ``size/block``-cell square window of largest total :math:`E`, summed
+   per ``block x block`` cell (so scattered residual noise or weaker motion far from the robot
+   cannot pull it away);
 5. centred: in that window widened by half a window each side, the pixel weights
-   :math:`\max(A' - \mathrm{median}(A'), 0)` of active cells give the 2nd and 98th weighted
+   :math:`\max(A' - \mathrm{median}(A'), 0)` of active pixels give the 2nd and 98th weighted
    percentiles along x and along y; the window of side ``size`` is centred on their midpoints
    and clamped to lie inside the sensor.
 
 :func:`pooling_for_extent` sizes the window for sensors of every size (issue 10): the paper's
 600x600 window and 10x10 Andpool are for a robot ~500 px across on a 1280x800 CeleX; on a
 346x260 DAVIS they cannot exist. :func:`activity_extent` measures the robot's extent E (px) from
-the same activity map (steps 2-3 with 8x8-pixel cells; E = twice the 99th weighted percentile of the active cells'
-distance from their weighted centre, plus a cell: a diameter, the same at any rotation);
-the Andpool block is then :math:`b = \lceil 1.15\,E / n \rceil` (n = 60, I10's side), at most
+the same activity map (steps 2-3): E = twice the 99th percentile of the active pixels' distance
+from their centroid, plus a pixel (a diameter, the same at any rotation). Every active pixel
+counts the same, whatever its excess: the extent is a size, and with slow cycles the body's
+vibration over the whole movement outweighs the legs' sweep, so an excess-weighted percentile
+falls inside the legs. Fewer than :data:`EXTENT_MIN_AREA` active pixels: the robot cannot be
+measured, a :class:`UserError` that says so and asks for ``--roi X,Y,W,H``. The Andpool block
+is then :math:`b = \lceil 1.15\,E / n \rceil` (n = 60, I10's side), at most
 :math:`\lfloor \min(W, H) / n \rfloor`, and the window's side is :math:`n\,b`, so I10 stays
 60x60 and the SNN, every backend and the energy counters see the same 3600 inputs; what changes
 is how many sensor pixels one I10 pixel pools (b x b, lit at k = ceil(and_fraction b^2) of them:
 :func:`neuromap.pooling.and_threshold`) and the I_body pooling (2 x b/2 for even b, 1 x b for odd b).
+Measured against the robots' true extent (:meth:`neuromap.events.synth.robot.Robot.extent_px`):
+on population seeds 0-19 at their drawn timing E is 0.89-1.13 of it and gives the same block as the
+8 px cells before, except seeds 5 (9 -> 10) and 8 (3 -> 4, its robot had reached 22 px outside the
+region), both now the true extent's block. On seeds 0-9 x cycle {0.3, 1, 2, 4} s x pause {0, 1, 3} s
+(each robot's events rendered without noise, three draws of the synth's background noise added to
+its activity map: 360 maps) the 5th percentile of E / true extent went from 0.65 to 0.86 and the
+robot reached more than 5 % of its extent outside the region in 9 maps instead of 38; all 9 are
+seed 8, the noisiest (4.8 Hz) of the 346x260 robots, at pauses of 1-3 s, whose foot tips never
+stand out of the map (block 3 instead of 4); one map (seed 8, cycle 0.3 s, pause 3 s) is refused.
+``tests/test_timings.py`` keeps three slow cases of 346x260 robots.
 
-With no active cell after step 3 the centre of A (or of the sensor, for no events at all) is
+With no active pixel after step 3 the centre of A (or of the sensor, for no events at all) is
 used. A sensor smaller than ``size`` in a dimension is a :class:`UserError` by default (the
 trained network's input size is fixed: silently shrinking the window would change it); with
 ``shrink=True`` that dimension is shrunk to the largest multiple of ``block`` that fits.
@@ -264,20 +286,22 @@ def auto_roi_from_activity(activity: np.ndarray, sensor_size, size: int = 600, b
     a = np.asarray(activity).astype(np.float32)
     if a.shape != (H, W):
         raise UserError(f"activity map must be ({H}, {W}) for the {W}x{H} sensor, got {a.shape}")
-    # 2. hot pixels; 3. cells of block x block pixels that stand out of the background
-    af, m, eg = _active_cells(a, block)
-    gh, gw = eg.shape
+    # 2. hot pixels; 3. the windows that stand out of the background, summed per block x block cell
+    af, m, ex = _excess(a)
+    gh, gw = -(-H // block), -(-W // block)
+    pad = np.zeros((gh * block, gw * block))
+    pad[:H, :W] = ex
+    eg = pad.reshape(gh, block, gw, block).sum(axis=(1, 3))
     centre = None
     if eg.any():
-        # 4. densest window of active cells
+        # 4. densest window of above-background activity
         sh, sw = h // block, w // block
         c = np.zeros((gh + 1, gw + 1))
         c[1:, 1:] = eg.cumsum(0).cumsum(1)
         win = c[sh:, sw:] - c[:-sh, sw:] - c[sh:, :-sw] + c[:-sh, :-sw]
         i, j = np.unravel_index(int(np.argmax(win)), win.shape)
-        # 5. centre of the above-background activity of active cells in and around that window
-        mask = np.repeat(np.repeat(eg > 0, block, axis=0), block, axis=1)[:H, :W]
-        e = np.where(mask, np.maximum(af - m, 0.0), 0.0)
+        # 5. centre of the above-background activity of active pixels in and around that window
+        e = np.where(ex > 0, np.maximum(af - m, 0.0), 0.0)
         ya, yb = max(i * block - h // 2, 0), min(i * block + h + h // 2, H)
         xa, xb = max(j * block - w // 2, 0), min(j * block + w + w // 2, W)
         cc = _centre(e[ya:yb, xa:xb])
@@ -291,40 +315,62 @@ def auto_roi_from_activity(activity: np.ndarray, sensor_size, size: int = 600, b
     return x0, y0, w, h
 
 
-def _active_cells(a: np.ndarray, block: int):
-    """Steps 2-3 of the module doc: (median-filtered map, background median, above-background
-    excess per ``block`` cell: robust z-score > 4, a (ceil(H/block), ceil(W/block)) array)."""
+#: Side (px) of the sliding window over which the activity map is averaged (steps 3-5 of the module
+#: doc). Measured on 188 maps (the 20 population robots at their drawn timing and one noise draw of
+#: the timing population of the module doc): the block of the robot's true extent came out in 128
+#: with 16 px windows, in 91 with the 8 px cells before, in 112, 125 and 130 with 8, 12 and 24 px
+#: windows; 24 px put more blocks above the true one (12 against 9) and refused 2 maps (16 px: 1).
+#: All of 12, 16 and 24 px keep the blocks of the 20 drawn robots but for seeds 5 and 8 (above).
+EXTENT_WINDOW = 16
+#: Robust z-score above which a window is active: the 4 of the block-sized cells this replaced (the
+#: mean of 256 pixels is near-Gaussian, so background alone puts a window above it ~3e-5 of the time).
+EXTENT_Z = 4.0
+#: Fewest above-background pixels :func:`activity_extent` measures a robot from (half a window):
+#: a smaller area is only the tip of one foot's activity, whose spread says nothing of the robot's
+#: size. Measured: on the timing population (module doc) the three noise draws of population seed 19
+#: at cycle 0.3 s, pause 3 s gave 215, 38 and 34 px and extents 1.03, 0.81 and 0.63 of the truth.
+EXTENT_MIN_AREA = EXTENT_WINDOW ** 2 // 2
+
+
+def _excess(a: np.ndarray, window: int = EXTENT_WINDOW, z: float = EXTENT_Z):
+    r"""Steps 2-3 of the module doc: (median-filtered map A', its median m, the excess
+    :math:`\max(S - m_S - z s_S, 0)` of the ``window``-px sliding means S of A' - m, an (H, W) float32 array)."""
     from scipy import ndimage
 
-    H, W = a.shape
-    af = ndimage.median_filter(a, size=3, mode="nearest")
+    af = ndimage.median_filter(np.asarray(a, dtype=np.float32), size=3, mode="nearest")
     m = float(np.median(af))
-    gh, gw = -(-H // block), -(-W // block)
-    pad = np.full((gh * block, gw * block), m, dtype=np.float64)
-    pad[:H, :W] = af
-    g = pad.reshape(gh, block, gw, block).sum(axis=(1, 3))
-    mg = float(np.median(g))
-    sg = max(1.4826 * float(np.median(np.abs(g - mg))), np.sqrt(max(mg, 0.0)), 1.0)
-    return af, m, np.maximum(g - (mg + 4.0 * sg), 0.0)
+    S = ndimage.uniform_filter(af - np.float32(m), size=int(window), mode="constant", output=np.float32)
+    ms = float(np.median(S))
+    ss = max(1.4826 * float(np.median(np.abs(S - np.float32(ms)))), np.sqrt(max(m, 0.0)) / window, 1.0 / window ** 2)
+    np.subtract(S, np.float32(ms + z * ss), out=S)
+    return af, m, np.maximum(S, 0.0, out=S)
 
 
-def activity_extent(activity: np.ndarray, sensor_size, cell: int = 8) -> float | None:
-    """Extent (px) of the above-background activity (see the module doc), None if there is none."""
+def activity_extent(activity: np.ndarray, sensor_size, window: int = EXTENT_WINDOW, *,
+                    required: bool = True) -> float | None:
+    """Extent (px) of the above-background activity (module doc). When less than
+    :data:`EXTENT_MIN_AREA` px of the sensor stand out of the background the robot cannot be measured:
+    a :class:`UserError` saying so (None with ``required=False``)."""
     W, H = _sensor(sensor_size)
-    a = np.asarray(activity).astype(np.float32)
+    a = np.asarray(activity)
     if a.shape != (H, W):
         raise UserError(f"activity map must be ({H}, {W}) for the {W}x{H} sensor, got {a.shape}")
-    _, _, eg = _active_cells(a, cell)
-    if not eg.any():
-        return None
-    ys, xs = np.nonzero(eg)
-    wv = eg[ys, xs]
-    cx, cy = (xs * wv).sum() / wv.sum(), (ys * wv).sum() / wv.sum()
-    r = np.hypot(xs - cx, ys - cy)
-    o = np.argsort(r)
-    c = np.cumsum(wv[o])
-    r99 = float(r[o][min(int(np.searchsorted(c, 0.99 * c[-1])), r.size - 1)])
-    return float((2.0 * r99 + 1.0) * cell)
+    _, m, ex = _excess(a, window)
+    act = ex > 0
+    n = int(np.count_nonzero(act))
+    if n < EXTENT_MIN_AREA:
+        if not required:
+            return None
+        raise UserError(f"--roi auto cannot find the robot's extent: no leg movement stands out of the background "
+                        f"activity, only {n} px of the {W}x{H} sensor do (at least {EXTENT_MIN_AREA} px are needed: a "
+                        f"{window}x{window} px area must stand {EXTENT_Z:g} robust standard deviations above the "
+                        f"background, which lights each pixel in about {m:.0f} frames); the robot's motion, if any, is "
+                        f"too sparse for the recording's length and noise (long pauses, few or short movements, a "
+                        f"noisy sensor): give the region of interest as --roi X,Y,W,H, or train on a shorter or less "
+                        f"noisy recording")
+    ys, xs = np.nonzero(act)
+    r = np.hypot(xs - xs.mean(), ys - ys.mean())
+    return float(2.0 * np.percentile(r, 99) + 1.0)
 
 
 def pooling_for_extent(extent: float | None, sensor_size, cells: int = 60, default_block: int = 10) -> dict:

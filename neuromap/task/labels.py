@@ -13,6 +13,10 @@ confidence, and, when the ground truth is known, how many frames and movements w
 right and the confusion matrix (rows: true leg 1..6, then "none" for lit frames outside every
 movement; columns: label 0 = none, 1..6). A movement is labelled right when the most common
 label of its labelled lit frames is its leg (a movement with no labelled lit frame is wrong).
+A movement with no lit frame at all is also *unseen* (``movements_unseen``, ``unseen_legs``): no
+label can be right there, whatever the source, because I10 never lit while it ran (the region of
+interest or the Andpool block miss that leg); with ``truth`` labels these are the only movements
+that are not right. A leg whose label no lit frame carries has no confidence (None), for every source.
 """
 from __future__ import annotations
 
@@ -45,7 +49,8 @@ def frames_of(movements: np.ndarray, T: int, dt: float) -> np.ndarray:
     win = int(round(dt * 1e6))
     truth = np.zeros(T, dtype=np.int8)
     for m in movements:
-        truth[m["start_us"] // win: min(m["end_us"] // win + 1, T)] = m["leg"]
+        # (a re-cut can start a movement before t = 0: a negative start would index from the end)
+        truth[max(int(m["start_us"] // win), 0): min(int(m["end_us"] // win) + 1, T)] = m["leg"]
     return truth
 
 
@@ -99,8 +104,11 @@ def from_truth(pre, cfg, movements) -> Labels:
                         "with at least one movement")
     lab = frames_of(movements, pre.n_frames, cfg.dt)
     lit = pre.flat.any(axis=1)
-    per = [{"leg": k, "movements": int((movements["leg"] == k).sum()), "frames": int(((lab == k) & lit).sum()),
-            "confidence": 1.0} for k in range(1, 7)]
+    per = []
+    for k in range(1, 7):
+        n = int(((lab == k) & lit).sum())
+        per.append({"leg": k, "movements": int((movements["leg"] == k).sum()), "frames": n,
+                    "confidence": 1.0 if n else None})
     theta = np.full(pre.n_frames, np.nan)
     return Labels(lab, theta, Priors(np.asarray(cfg.prior_means, float), np.asarray(cfg.prior_widths, float)),
                   np.asarray(movements, MOVEMENT_DTYPE), "truth", per)
@@ -124,17 +132,20 @@ def label_report(lab: Labels, lit: np.ndarray, dt: float, truth_movements=None) 
         conf[(true[t] - 1) if true[t] else 6, lab.labels[t]] += 1
     sel = lit & (true > 0) & (lab.labels > 0)
     win = int(round(dt * 1e6))
-    right = []
+    right, unseen = [], []
     for m in truth_movements:
-        a, b = m["start_us"] // win, min(m["end_us"] // win + 1, T)
+        a, b = max(int(m["start_us"] // win), 0), min(int(m["end_us"] // win) + 1, T)
         seg = lab.labels[a:b][lit[a:b] & (lab.labels[a:b] > 0)]
         right.append(bool(seg.size) and int(np.bincount(seg, minlength=7).argmax()) == int(m["leg"]))
+        if not lit[a:b].any():
+            unseen.append(int(m["leg"]))
     rep.update({
         "frame_accuracy": float((lab.labels[sel] == true[sel]).mean()) if sel.any() else None,
         "lit_frames_in_movements": int((lit & (true > 0)).sum()),
         "lit_frames_in_movements_unlabelled": int((lit & (true > 0) & (lab.labels == 0)).sum()),
         "movement_accuracy": float(np.mean(right)) if right else None,
         "movements_right": int(np.sum(right)), "movements": len(right),
+        "movements_unseen": len(unseen), "unseen_legs": sorted(set(unseen)),
         "confusion": {"rows": ["true leg 1", "2", "3", "4", "5", "6", "none (outside movements)"],
                       "columns": ["label none", "1", "2", "3", "4", "5", "6"], "lit_frames": conf.tolist()},
     })

@@ -38,7 +38,8 @@ Method (I10 frames :math:`I_{10}[t]`, cells (x, y) = (column, row)):
    assumes an unmirrored camera looking down on the robot (a mirrored image swaps left and right).
 
 Bad input (:class:`~neuromap.errors.UserError`, exit 2): no lit frame; more than
-``max_multi_blob`` (25 %) of lit frames showing two separate blobs, or two groups active at the
+``max_multi_blob`` (25 %) of lit frames showing two separate blobs (named as background noise when
+a median lit frame shows :data:`NOISE_BLOBS` or more: no hexapod moving one leg at a time does), or two groups active at the
 same time (each group's frames joined across gaps up to ``track_gap_s``) for more than
 ``max_overlap`` (30 %) of the shorter one's (legs moving together);
 fewer than six tracks of two or more frames; two groups whose means lie closer than
@@ -158,16 +159,15 @@ def estimate(i10: np.ndarray, dt: float, *, jump_cells: float = 3.0, track_gap_s
                         "record the robot moving one leg at a time, or check the region of interest (--roi)")
     multi_frac = float(multi[lit].mean())
     if multi_frac > max_multi_blob:
-        raise UserError(f"in {multi_frac:.0%} of the lit frames two separate places move at once: the training "
-                        f"recording must move one leg at a time (two legs always moving together cannot be told "
-                        f"apart); record a training video with one leg moving at a time")
+        _refuse_many_places(cells, lit, multi_frac)
     trk = tracks(pos, jump_cells, max(int(round(track_gap_s / dt)), 1))
     big = [k for k, f in enumerate(trk) if len(f) >= 2]
     if len(big) < N_LEGS:
         raise UserError(f"the training recording shows {len(big)} separate leg movements, fewer than one per leg "
-                        f"({N_LEGS} legs): record every leg moving at least once (a leg whose foot never lights an Andpool "
-                        f"block is not seen: make the robot larger in view, use a smaller and_block in --config, "
-                        f"or train from annotations with --labels truth)")
+                        f"({N_LEGS} legs): fewer than one movement of some leg was seen, because it never moved or "
+                        f"its foot never lit I10 (never filled an Andpool block): record every leg moving at least "
+                        f"once, make the robot larger in view, use a smaller and_block in --config, or train from "
+                        f"annotations with --labels truth")
     means = np.array([pos[trk[k]].mean(axis=0) for k in big])
     group = np.asarray(fcluster(linkage(means, "ward"), N_LEGS, "maxclust"), dtype=int) - 1
     if len(np.unique(group)) < N_LEGS:
@@ -247,6 +247,32 @@ def estimate(i10: np.ndarray, dt: float, *, jump_cells: float = 3.0, track_gap_s
     return ClusterEstimate(labels=labels, theta=theta, centres=cen, heading=h,
                            heading_consistency=nh / dabs if dabs else 0.0, movements=movements,
                            multi_blob_fraction=multi_frac)
+
+
+#: A lit frame of a one-leg-at-a-time recording shows one place (two when two legs overlap in time
+#: or a stray block lights); a median of this many separate blobs per lit frame is not legs but
+#: background activity lighting Andpool blocks all over I10 (measured: 15.5 blobs, 331 lit cells per
+#: frame and every frame lit for population seed 8 rendered at 20 Hz of noise; 1 blob for seed 9).
+NOISE_BLOBS = 3
+
+
+def _refuse_many_places(cells, lit: np.ndarray, multi_frac: float) -> None:
+    """Refuse a recording whose lit frames show separate places (module doc), naming the cause:
+    background noise lighting Andpool blocks everywhere (a median of :data:`NOISE_BLOBS` or more
+    blobs per lit frame) or two legs moving at once."""
+    lit_t = np.flatnonzero(lit)
+    n_blobs = np.array([len(_blobs(cells[t])) for t in lit_t])
+    n_cells = np.array([len(cells[t]) for t in lit_t])
+    if float(np.median(n_blobs)) >= NOISE_BLOBS:
+        raise UserError(f"I10 lights in {np.median(n_blobs):.0f} separate places in a median lit frame "
+                        f"({np.median(n_cells):.0f} lit cells; {lit.mean():.0%} of all frames lit): that is "
+                        f"background activity lighting Andpool blocks all over the region of interest, not legs "
+                        f"moving; the sensor's background noise is too high for this Andpool block: denoise the "
+                        f"recording, or use an and_fraction nearer 1 in --config (or --roi X,Y,W,H and a larger "
+                        f"and_block in --config)")
+    raise UserError(f"in {multi_frac:.0%} of the lit frames two separate places move at once: the training "
+                    f"recording must move one leg at a time (two legs always moving together cannot be told "
+                    f"apart); record a training video with one leg moving at a time")
 
 
 def _check_two_sides(by: np.ndarray, min_side_gap: float) -> None:

@@ -9,6 +9,15 @@ row. Movements come from the recording's ground truth when it has one, else from
 movements. Labels come from the leg estimator or the ground truth (:mod:`neuromap.task.labels`).
 A training that did not converge is reported as such (``iterations_to_converge`` None); the
 ``train`` command then exits with :data:`UNCONVERGED_EXIT` (4), writing nothing unless ``--allow-unconverged``.
+
+Why a pass was not correct (``per_loop``, for the ``train`` command's message): besides the misses
+and the false spikes of :func:`~neuromap.task.metrics.score`, ``repeat_spikes`` counts the false
+spikes that are a second (third, ...) spike of the right neuron inside its own movement's scoring
+window (:func:`repeat_spikes`). They are still false: the student runs one leg cycle per spike, so a
+second spike is a second step the expert did not make (``docs/design.md`` sec. 1: a student that
+copies the gait needs one spike per movement). The model can only give them when a movement's
+window is longer than its refractory period (the neuron is ready again while its leg still moves):
+``TrainingResult.timing`` says how many movements are (:func:`timing_limits`).
 """
 from __future__ import annotations
 
@@ -19,7 +28,7 @@ import numpy as np
 from neuromap.config import ModelConfig
 from neuromap.task.labels import frames_of, get_labels, label_report
 from neuromap.task.legs import Priors
-from neuromap.task.metrics import score
+from neuromap.task.metrics import LATENCY_S, movement_steps, score
 from neuromap.preprocess import Preprocessed
 
 
@@ -42,6 +51,39 @@ class TrainingResult:
     weight_updates: int = 0
     label_accuracy: float | None = None            # leg estimator vs ground truth, lit frames
     label_report: dict = field(default_factory=dict)   # neuromap.task.labels.label_report
+    timing: dict = field(default_factory=dict)         # timing_limits: movements vs the refractory period
+
+
+def repeat_spikes(spikes: np.ndarray, movements: np.ndarray, dt: float, latency_s: float = LATENCY_S) -> list[int]:
+    """Per leg 1..6: spikes of neuron L inside the scoring window of a movement of leg L that are
+    not that movement's match (module doc). With the matching rule of :func:`~neuromap.task.metrics.score`
+    (every match lies in its movement's window, one match per movement) this is the spikes of L
+    inside the union of L's windows minus L's hits."""
+    T, n = spikes.shape
+    lat = int(round(latency_s / dt))
+    hits = score(spikes, movements, dt, latency_s=latency_s, n_legs=n).per_leg_hits
+    out = []
+    for leg in range(1, n + 1):
+        inside = np.zeros(T, dtype=bool)
+        for lg, s, e in movement_steps(movements, dt):
+            if lg == leg:
+                inside[max(int(s), 0):min(int(e) + lat, T - 1) + 1] = True
+        out.append(int(np.count_nonzero(spikes[:, leg - 1] & inside)) - int(hits[leg - 1]))
+    return out
+
+
+def timing_limits(movements: np.ndarray, cfg: ModelConfig, latency_s: float = LATENCY_S) -> dict:
+    """The movements' durations against the model's refractory period: a movement whose scoring
+    window (its frames plus ``latency_s``) lasts longer than the refractory clamp plus one step can
+    fire its neuron a second time (module doc)."""
+    steps = movement_steps(movements, cfg.dt)
+    lat = int(round(latency_s / cfg.dt))
+    window = (steps[:, 2] - np.maximum(steps[:, 1], 0) + 1 + lat) if len(steps) else np.zeros(0, np.int64)
+    dur = (movements["end_us"] - movements["start_us"]) / 1e6 if len(movements) else np.zeros(0)
+    return {"refractory_s": float(cfg.refractory), "latency_s": float(latency_s),
+            "longest_movement_s": float(dur.max()) if dur.size else None,
+            "movements_longer_than_refractory": int(np.count_nonzero(window > cfg.refractory_steps + 1)),
+            "movements": int(len(steps))}
 
 
 def label_accuracy(labels: np.ndarray, movements: np.ndarray, dt: float) -> float | None:
@@ -80,7 +122,8 @@ def train(pre: Preprocessed, cfg: ModelConfig, backend, *, movements: np.ndarray
         all_spikes.append(run.spikes)
         track["updates"] += int(lit.sum())
         sc = score(run.spikes, movements, cfg.dt)
-        per_loop.append(sc.to_dict())
+        rep = repeat_spikes(run.spikes, movements, cfg.dt)
+        per_loop.append({**sc.to_dict(), "repeat_spikes": sum(rep), "repeat_spikes_per_leg": rep})
         if loops == 1:
             runs.append(run)
         track["last"] = run
@@ -109,4 +152,4 @@ def train(pre: Preprocessed, cfg: ModelConfig, backend, *, movements: np.ndarray
                           spikes=np.concatenate(all_spikes),
                           weight_updates=updates,
                           label_accuracy=label_accuracy(labels, movements, cfg.dt) if truth_known else None,
-                          label_report=report)
+                          label_report=report, timing=timing_limits(movements, cfg))
