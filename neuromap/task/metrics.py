@@ -52,22 +52,27 @@ def movement_steps(movements: np.ndarray, dt: float) -> np.ndarray:
                             movements["end_us"] // win]) if len(movements) else np.zeros((0, 3), np.int64)
 
 
+def scoring_windows(movements: np.ndarray, dt: float, T: int, latency_s: float = LATENCY_S):
+    """``(leg, first step, step after the last)`` of each movement's scoring window in a run of T
+    steps: its frames plus ``latency_s``. A re-cut can start a movement up to half a frame before
+    t = 0 (step -1): its window starts at step 0 (a negative start would index from the end)."""
+    lat = int(round(latency_s / dt))
+    for leg, s, e in movement_steps(movements, dt):
+        yield int(leg), max(int(s), 0), min(int(e) + lat, T - 1) + 1
+
+
 def score(spikes: np.ndarray, movements: np.ndarray, dt: float, *, latency_s: float = LATENCY_S,
           n_legs: int = 6) -> GaitScore:
     """Score output ``spikes`` (T, n) bool against ground-truth ``movements`` (MOVEMENT_DTYPE)."""
     mv = movement_steps(movements, dt)
-    lat_steps = int(round(latency_s / dt))
     used = np.zeros_like(spikes, dtype=bool)
     latencies = []
     per_hits = [0] * n_legs
     per_mv = [0] * n_legs
     T = len(spikes)
-    for leg, s, e in mv:
+    for (leg, s0, b), s in zip(scoring_windows(movements, dt, T, latency_s), mv[:, 1]):
         per_mv[leg - 1] += 1
-        # a re-cut can start a movement up to half a frame before t = 0 (step -1): its window starts
-        # at step 0 (a negative start would index from the end and find nothing)
-        s0 = max(int(s), 0)
-        col = spikes[s0:min(e + lat_steps, T - 1) + 1, leg - 1] & ~used[s0:min(e + lat_steps, T - 1) + 1, leg - 1]
+        col = spikes[s0:b, leg - 1] & ~used[s0:b, leg - 1]
         hit = np.flatnonzero(col)
         if hit.size:
             used[s0 + hit[0], leg - 1] = True

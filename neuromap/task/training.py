@@ -28,7 +28,7 @@ import numpy as np
 from neuromap.config import ModelConfig
 from neuromap.task.labels import frames_of, get_labels, label_report
 from neuromap.task.legs import Priors
-from neuromap.task.metrics import LATENCY_S, movement_steps, score
+from neuromap.task.metrics import LATENCY_S, movement_steps, score, scoring_windows
 from neuromap.preprocess import Preprocessed
 
 
@@ -60,16 +60,11 @@ def repeat_spikes(spikes: np.ndarray, movements: np.ndarray, dt: float, latency_
     (every match lies in its movement's window, one match per movement) this is the spikes of L
     inside the union of L's windows minus L's hits."""
     T, n = spikes.shape
-    lat = int(round(latency_s / dt))
     hits = score(spikes, movements, dt, latency_s=latency_s, n_legs=n).per_leg_hits
-    out = []
-    for leg in range(1, n + 1):
-        inside = np.zeros(T, dtype=bool)
-        for lg, s, e in movement_steps(movements, dt):
-            if lg == leg:
-                inside[max(int(s), 0):min(int(e) + lat, T - 1) + 1] = True
-        out.append(int(np.count_nonzero(spikes[:, leg - 1] & inside)) - int(hits[leg - 1]))
-    return out
+    inside = np.zeros((T, n), dtype=bool)
+    for leg, a, b in scoring_windows(movements, dt, T, latency_s):
+        inside[a:b, leg - 1] = True
+    return [int(np.count_nonzero(spikes[:, k] & inside[:, k])) - int(hits[k]) for k in range(n)]
 
 
 def timing_limits(movements: np.ndarray, cfg: ModelConfig, latency_s: float = LATENCY_S) -> dict:
