@@ -192,7 +192,7 @@ def serve(conn, shm_fd=None) -> None:
         filler = _Filler(slots, chunk) if slots is not None else None
         try:
             decoder = _DECODERS[kind]
-            extra = ({"stripes": tuple(int(v) for v in req["stripes"]),
+            extra = ({"stripes": tuple(v if isinstance(v, dict) else int(v) for v in req["stripes"]),
                       "check": tuple(int(v) for v in req["check"]) if req.get("check") else None}
                      if req.get("stripes") else {})
             items = (decoder(path, chunk, slots=slots, **extra) if getattr(decoder, "direct", False)
@@ -565,26 +565,47 @@ def _to_events(t, x, y, p) -> np.ndarray:
     return out
 
 
-def _decode_aedat4(path: str, chunk: int):
+def _decode_aedat4(path: str, chunk: int, slots=None, stripes=None, check=None):
+    """aedat's packets of the file's first event stream; with ``stripes`` = (first, step, plan),
+    only the stripes of ``plan`` this decoder is given (:class:`neuromap.events.io.aedat4.StripeFeed`),
+    each followed by ``{"stripe": j}``."""
     if _aedat is None:
         raise RuntimeError("the 'aedat' package is not installed (pip install aedat)")
-    decoder = _aedat.Decoder(path)
-    streams = decoder.id_to_stream()
-    info = {str(k): {str(a): (b if isinstance(b, (int, float, str, bool)) else str(b)) for a, b in v.items()}
-            for k, v in streams.items()}
-    yield {"streams": info}
-    ids = sorted(k for k, v in streams.items() if v.get("type") == "events")
-    if not ids:
-        raise ValueError("the file has no event stream")
-    sid = ids[0]
-    for packet in decoder:
-        if packet.get("stream_id") != sid:
-            continue
-        ev = packet.get("events")
-        if ev is None or not len(ev):
-            continue
-        pol = "on" if "on" in ev.dtype.names else "p"
-        yield Struct(ev, ("t", "x", "y", pol))
+    feed = None
+    if stripes is not None:
+        from neuromap.events.io.aedat4 import StripeFeed
+
+        feed = StripeFeed(path, *stripes)
+    decoder = packets = None
+    try:
+        decoder = _aedat.Decoder(path) if feed is None else feed.open(_aedat.Decoder)
+        packets = decoder if feed is None else feed.packets(decoder)
+        streams = decoder.id_to_stream()
+        info = {str(k): {str(a): (b if isinstance(b, (int, float, str, bool)) else str(b)) for a, b in v.items()}
+                for k, v in streams.items()}
+        yield {"streams": info}
+        ids = sorted(k for k, v in streams.items() if v.get("type") == "events")
+        if not ids:
+            raise ValueError("the file has no event stream")
+        sid = ids[0]
+        for packet in packets:
+            if "stripe" in packet:
+                yield packet
+                continue
+            if packet.get("stream_id") != sid:
+                continue
+            ev = packet.get("events")
+            if ev is None or not len(ev):
+                continue
+            pol = "on" if "on" in ev.dtype.names else "p"
+            yield Struct(ev, ("t", "x", "y", pol))
+    finally:
+        decoder = packets = None
+        if feed is not None:
+            feed.close()
+
+
+_decode_aedat4.direct = True
 
 
 def _expelliarmus_reader(encoding: str):

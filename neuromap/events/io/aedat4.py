@@ -14,6 +14,7 @@ conversion, so events are pushed one by one (about 1 M events/s).
 """
 from __future__ import annotations
 
+import os
 import re
 import struct
 from pathlib import Path
@@ -21,7 +22,7 @@ from pathlib import Path
 from neuromap.errors import UserError
 from neuromap.events import CELEX5_SENSOR, Recording
 from neuromap.events.io import DEFAULT_CHUNK_EVENTS, Format, Source, register
-from neuromap.events.io import _sandbox, cameras
+from neuromap.events.io import _sandbox, _striped, cameras
 
 MAGIC = b"#!AER-DAT4.0\r\n"
 def _attr_re(key: str):
@@ -50,7 +51,14 @@ _LZ4_MAGIC = b"\x04\x22\x4d\x18"
 
 
 def _header_fields(path: Path):
-    """(compression, dataTablePosition) from the IOHeader, or None when it cannot be read.
+    """(compression, dataTablePosition) from the IOHeader, or None when it cannot be read."""
+    fields = _header(path)
+    return None if fields is None else fields[:2]
+
+
+def _header(path: Path):
+    """(compression, dataTablePosition, header length, byte offset of dataTablePosition) from
+    the IOHeader, or None when it cannot be read.
 
     aedat does not expose where the packet table starts; neuromap needs it to tell a file cut at a
     packet boundary from a complete one. The IOHeader is a flatbuffer table (field 0 compression
@@ -80,7 +88,7 @@ def _header_fields(path: Path):
         if not offs[1] or root + offs[1] + 8 > n:
             return None
         (table,) = struct.unpack_from("<q", hb, root + offs[1])
-        return compression, table
+        return compression, table, len(MAGIC) + 4 + n, len(MAGIC) + 4 + root + offs[1]
     except (struct.error, OSError):
         return None
 
@@ -121,12 +129,143 @@ def _lz4_frame_end(frame: bytes):
         pos += (size & 0x7FFFFFFF) + block_checksum
 
 
+#: Striped decoding (two decoder processes, :func:`stripes`): packets are grouped into stripes of
+#: at least this many bytes of the file, and a file of fewer than two stripes is decoded by one.
+STRIPE_BYTES = 16 << 20
+#: A file of more packets than this is decoded by one decoder (walking their headers would cost
+#: more than striping gains).
+STRIPE_MAX_PACKETS = 200_000
+
+
+def stripes(path: Path, size: int):
+    """How two decoder processes split ``path``: ``{"header": [header length, offset of its
+    dataTablePosition], "stripes": [[start byte, end byte, packets], ...]}``, consecutive groups
+    of whole packets of at least :data:`STRIPE_BYTES` from the header to the packet table; or None
+    when the file should be decoded by one: smaller than two stripes, never closed, not in the page
+    cache (:func:`neuromap.events.io._striped.in_page_cache`: walking the packet headers of a file
+    read from disk took 0.09-0.13 s for the benchmark's 182 MB file, 3 ms from the cache; the
+    sequential decoder reads it in order meanwhile), or its packet headers do not lead exactly to
+    its packet table (a damaged file is left to the sequential decoder, whose errors are the ones
+    reported).
+
+    Why: aedat decodes on one core and cannot seek; but it reads its file strictly in order, so a
+    decoder fed (through a pipe, :class:`StripeFeed`) the header and every other stripe
+    decodes exactly those packets, and the parent takes the two decoders' stripes in turn
+    (:func:`neuromap.events.io._striped.striped`). Measurements: benchmarks/README.md."""
+    fields = _header(path)
+    if fields is None or size < 2 * STRIPE_BYTES:
+        return None
+    _, table, hlen, field = fields
+    if not hlen < table <= size or not _striped.in_page_cache(path):
+        return None
+    out, start, count, pos, total = [], hlen, 0, hlen, 0
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        while pos < table:
+            total += 1
+            if pos + 8 > table or total > STRIPE_MAX_PACKETS:
+                return None
+            head = os.pread(fd, 8, pos)
+            if len(head) != 8:
+                return None
+            pos += 8 + struct.unpack_from("<I", head, 4)[0]
+            count += 1
+            if pos - start >= STRIPE_BYTES:
+                out.append([start, pos, count])
+                start, count = pos, 0
+    finally:
+        os.close(fd)
+    if pos != table:
+        return None
+    if count:
+        out.append([start, pos, count])
+    return {"header": [hlen, field], "stripes": out} if len(out) >= 2 else None
+
+
+class StripeFeed:
+    """The decoder process's side of striped decoding (:func:`stripes`): stripes ``first``,
+    ``first + step``, ... of ``plan``. A forked feeder process writes the file's header (its
+    dataTablePosition set to the end of what is fed, so that the stream is a well-formed file of
+    those packets) and those stripes' bytes (``os.splice``: no copy through user space) into a pipe; the
+    decoder reads the pipe (:meth:`open`), and :meth:`packets` yields its packets with
+    ``{"stripe": j}`` after stripe j's. (A process, not a thread: aedat holds the GIL while it
+    waits for the pipe.)"""
+
+    def __init__(self, path: str, first: int, step: int, plan: dict):
+        self.hlen, self.field = (int(v) for v in plan["header"])
+        self.mine = [(j, int(a), int(b), int(k)) for j, (a, b, k) in enumerate(plan["stripes"])
+                     if j % step == first]
+        fd = os.open(path, os.O_RDONLY)
+        try:
+            self.r, w = os.pipe()
+            self.pid = os.fork()
+            if self.pid == 0:           # the feeder: nothing but system calls, then _exit
+                code = 1
+                try:
+                    os.close(self.r)
+                    self._feed(fd, w)
+                    code = 0
+                finally:
+                    os._exit(code)
+            os.close(w)
+        finally:
+            os.close(fd)
+
+    def _feed(self, fd: int, w: int) -> None:
+        head = bytearray(os.pread(fd, self.hlen, 0))
+        struct.pack_into("<q", head, self.field, self.hlen + sum(b - a for _, a, b, _ in self.mine))
+        view = memoryview(head)
+        while view:
+            view = view[os.write(w, view):]
+        for _, a, b, _ in self.mine:
+            while a < b:
+                k = os.splice(fd, w, b - a, offset_src=a)
+                if k <= 0:          # the file is shorter than when it was planned: the decoder
+                    return          # then reports the pipe's early end
+                a += k
+
+    def open(self, decoder):
+        """``decoder`` (``aedat.Decoder``) on the pipe."""
+        try:
+            return decoder(f"/proc/self/fd/{self.r}")
+        finally:
+            os.close(self.r)    # (the decoder has its own descriptor of the pipe)
+            self.r = None
+
+    def packets(self, dec):
+        for j, _, _, k in self.mine:
+            for _ in range(k):
+                packet = next(dec, None)
+                if packet is None:
+                    raise ValueError("the AEDAT4 decoder ended before the end of its stripe")
+                yield packet
+            yield {"stripe": j}
+
+    def close(self) -> None:
+        """Once the decoder is gone (its end of the pipe closed): the feeder is stopped."""
+        if self.r is not None:
+            os.close(self.r)
+            self.r = None
+        try:
+            os.kill(self.pid, 9)    # (done or blocked on a pipe nobody reads; reaped by SIGCHLD
+        except OSError:             # being ignored in the decoder process, or by waitpid)
+            pass
+        try:
+            os.waitpid(self.pid, 0)
+        except ChildProcessError:
+            pass
+
+
 def open_aedat4(path: Path) -> Source:
     size = path.stat().st_size
     if size < len(MAGIC) + 4:
         raise UserError(f"{path}: truncated AEDAT4 file ({size} bytes)")
     _check_complete(path, size)
-    gen = _sandbox.stream("aedat4", path, DEFAULT_CHUNK_EVENTS, source=str(path), label="AEDAT4")
+    plan = stripes(path, size)
+    if plan is not None:
+        gen = _striped.striped("aedat4", path, DEFAULT_CHUNK_EVENTS, plan, source=str(path), label="AEDAT4")
+    else:
+        gen = _sandbox.stream("aedat4", path, DEFAULT_CHUNK_EVENTS, source=str(path), label="AEDAT4")
     try:
         first = next(gen)
     except StopIteration:
