@@ -14,7 +14,10 @@ the events are the same whichever reads them and errors name the row:
    blocks read ahead with ``posix_fadvise(WILLNEED)``. It stops at the first row it cannot store
    exactly (another byte, an empty field, a timestamp of 19 digits or more, x or y above 65535,
    a polarity other than 0, 1, -1); measured 20 ms per million events on one core, where pyarrow's
-   reader takes 75 (4 M events, this project's 2-core machine, by CPU time).
+   reader takes 75 (4 M events, this project's 2-core machine, by CPU time). Where the block holds
+   :data:`ROOM` bytes after a row's start, the row is read without end checks: 20.2-20.7 against
+   26.4-27.2 ns a row for the loop with them (3.8 M rows of neuromap's CSV in memory, one core,
+   side by side, 2026-12-25).
 2. pyarrow's streaming CSV reader (``pyarrow.csv.open_csv``, 16 MB blocks, int64 columns packed
    and validated by the registry in one pass): other column orders and extra columns.
 3. pandas' C parser, ``chunksize`` rows at a time (:mod:`neuromap.events.io._csv_pandas`): comment
@@ -90,6 +93,9 @@ ARROW_BLOCK = 16 << 20
 #: Block of the file the numba parser reads at a time (bytes), and the longest row it takes.
 FAST_BLOCK = 8 << 20
 FAST_MAX_ROW = 4096
+#: Bytes left in the buffer from which the parser reads a row without end checks (a row it reads
+#: is at most 35 bytes, and it looks at most 36 past the row's start).
+ROOM = 40
 #: A block of at least this many bytes is parsed as two halves at once, the second in a thread of
 #: its own (the parser holds no GIL), where the process may use two cores.
 SPLIT_MIN_BYTES = 1 << 20
@@ -125,11 +131,62 @@ def _parse_kernel():
                 return v, pos, 2
             return v, pos + 1, -1
 
+        @nb.njit(cache=True, nogil=True, inline="always")
+        def digits(buf, pos, most):  # pragma: no cover - compiled
+            """Up to ``most`` decimal digits from ``pos``, no end check (the caller has room):
+            (value, count, position after them)."""
+            v = 0
+            nd = 0
+            d = nb.uint32(buf[pos]) - nb.uint32(48)    # (a byte below "0" wraps to a large value)
+            while d <= 9 and nd < most:
+                v = v * 10 + nb.int64(d)
+                nd += 1
+                pos += 1
+                d = nb.uint32(buf[pos]) - nb.uint32(48)
+            return v, nd, pos
+
         @nb.njit(cache=True, nogil=True)
         def parse(buf, pos, end, final, out, k):  # pragma: no cover - compiled
             n_out = out.shape[0]
             while k < n_out:
                 start = pos
+                if pos + ROOM <= end:
+                    # a row this parser reads is at most 35 bytes (18 + 5 + 5 digits, 3 commas,
+                    # "-1", "\r\n"), and no loop below looks further than that past its start,
+                    # so no byte needs an end check: the same rows and statuses as the loop after
+                    t, nd, pos = digits(buf, pos, 19)
+                    if buf[pos] != 44 or nd == 0 or nd > 18:
+                        return start, k, 2
+                    x, nd, pos = digits(buf, pos + 1, 6)
+                    if buf[pos] != 44 or nd == 0 or nd > 5 or x > 65535:
+                        return start, k, 2
+                    y, nd, pos = digits(buf, pos + 1, 6)
+                    if buf[pos] != 44 or nd == 0 or nd > 5 or y > 65535:
+                        return start, k, 2
+                    pos += 1
+                    neg = buf[pos] == 45
+                    if neg:
+                        pos += 1
+                    c = buf[pos]
+                    if c == 49:
+                        pv = 0 if neg else 1
+                    elif c == 48 and not neg:
+                        pv = 0
+                    else:
+                        return start, k, 2
+                    pos += 1
+                    if buf[pos] == 13:
+                        pos += 1
+                    if buf[pos] != 10:
+                        return start, k, 2
+                    pos += 1
+                    e = out[k]
+                    e.t = t
+                    e.x = x
+                    e.y = y
+                    e.p = pv
+                    k += 1
+                    continue
                 if pos >= end:
                     return start, k, 0
                 t, pos, st = field(buf, pos, end, final, 18, 999999999999999999)   # t: 1-18 digits
