@@ -10,7 +10,8 @@ command (the command line takes it) to the commit: a second run given the same `
 same time stops at once with an error naming the first, and the first ends with one complete
 result. A folder that does not exist yet is renamed into place whole. Every committed folder gets
 ``provenance.json`` (:func:`provenance`): the neuromap version, the package versions and the
-command that made it.
+command that made it; files merged into an existing folder add their command to its
+``"updates"`` instead of replacing it (:func:`_keep_provenance`).
 """
 from __future__ import annotations
 
@@ -273,6 +274,7 @@ class OutputDir:
                 os.chmod(self.stage, 0o777 & ~mask)
                 _replace_dir(self.stage, self.final)   # the old folder is now at self.stage
                 return self.final
+            _keep_provenance(self.stage, self.final)
             for src in sorted(self.stage.rglob("*")):
                 if src.is_file():
                     dst = self.final / src.relative_to(self.stage)
@@ -295,6 +297,36 @@ class OutputDir:
             self.commit()
         else:
             self.discard()
+
+
+def _keep_provenance(stage: Path, final: Path) -> None:
+    """Files merged into an existing folder (``energy``, ``validate``, ``report``, ``import``
+    writing into a model or run directory, or into the demo's ``reports/``) keep that folder's
+    provenance.json, the record of what made it: the staged provenance is appended to its
+    ``"updates"`` list with the files it wrote, not written over it, so the last entry naming a
+    file is what wrote it (it is dropped where it is the folder's own, as when the demo's steps
+    write into its folder). A provenance.json that is not a JSON object is replaced."""
+    try:
+        old = json.loads((final / "provenance.json").read_text(encoding="utf-8"))
+        new = json.loads((stage / "provenance.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return
+    if not isinstance(old, dict) or not isinstance(new, dict):
+        return
+    own = {k: v for k, v in old.items() if k != "updates"}
+    updates = old.get("updates") if isinstance(old.get("updates"), list) else []
+    if new != own:     # (the same command again moves to the end: the last to write its files)
+        entry = {**new, "files": _files_in(stage)}
+        updates = [u for u in updates if u != entry] + [entry]
+    if updates:
+        own["updates"] = updates
+    (stage / "provenance.json").write_text(json.dumps(own, indent=2, default=_json_default) + "\n",
+                                           encoding="utf-8")
+
+
+def _files_in(stage: Path) -> list:
+    return sorted(str(p.relative_to(stage)) for p in stage.rglob("*")
+                  if p.is_file() and p.name != "provenance.json")
 
 
 def _remove(p: Path) -> None:

@@ -138,3 +138,48 @@ def test_the_lock_of_an_out_whose_folder_is_missing_excludes_and_makes_nothing(t
     with OutputDir(final) as od:               # the missing folders are made at the commit
         od.write_text("x.txt", "1")
     assert (final / "x.txt").read_text() == "1" and sorted(p.name for p in tmp_path.iterdir()) == ["a"]
+
+
+def test_files_written_into_a_model_keep_its_provenance(trained_model, tmp_path):
+    """`energy MODEL --out MODEL` (or validate, report, import into a folder) adds its files to the
+    model directory: the model's provenance.json (what trained it) stays, and the command is added
+    to its "updates" with the files it wrote (once, last, when it is run again)."""
+    import json
+
+    model = tmp_path / "m"
+    shutil.copytree(trained_model, model)
+    before = json.loads((model / "provenance.json").read_text())
+    assert before["command"][1] == "train" and "updates" not in before
+    from neuromap.cli import main
+
+    for profile in ("loihi1", "spinnaker2", "loihi1"):
+        assert main(["energy", str(model), "--out", str(model), "--profile", profile]) == 0
+    after = json.loads((model / "provenance.json").read_text())
+    assert {k: v for k, v in after.items() if k != "updates"} == before
+    assert [u["command"][-1] for u in after["updates"]] == ["spinnaker2", "loihi1"]
+    assert after["updates"][-1]["files"] == ["energy.csv", "energy.json", "energy.md", "energy_frames.csv"]
+    assert after["updates"][-1]["packages"] == before["packages"]
+
+
+def test_outputdir_merge_keeps_the_folder_provenance(tmp_path):
+    """The merge itself: the folder's own command writing again adds nothing; a provenance.json that
+    is not a JSON object is replaced."""
+    import json
+
+    from neuromap.atomic import COMMAND
+
+    final = tmp_path / "d"
+    for cmd, name in ((["neuromap", "demo"], "a.txt"), (["neuromap", "demo"], "b.txt"), (["neuromap", "report"], "c.txt")):
+        token = COMMAND.set(cmd)
+        try:
+            with OutputDir(final) as od:
+                od.write_text(name, "x")
+        finally:
+            COMMAND.reset(token)
+    prov = json.loads((final / "provenance.json").read_text())
+    assert prov["command"] == ["neuromap", "demo"]
+    assert [(u["command"], u["files"]) for u in prov["updates"]] == [(["neuromap", "report"], ["c.txt"])]
+    (final / "provenance.json").write_text("[1, 2]")
+    with OutputDir(final) as od:
+        od.write_text("d.txt", "x")
+    assert isinstance(json.loads((final / "provenance.json").read_text()), dict)
