@@ -104,3 +104,15 @@ def test_gated_andpool_block_leaks_for_its_own_busy_time_under_every_chip(tmp_pa
     always = next(l for l in account(c, "truenorth").lines if l.counter == "andpool_transistor_seconds")
     assert always.energy_j == pytest.approx(transistors * c.duration_s * 7.5e-11)
     assert "whole 40 ms frame" in always.source
+
+
+def test_stage_table_cores_are_the_runs(tmp_path):
+    """The stage table (report/tables) gives the cores the energy was priced with, derived from the
+    run (24 for 5x5 blocks on loihi1-andpool-neurons, 5 for TrueNorth with 900 inputs), not the
+    profiles' default-network counts (91 and 16)."""
+    from neuromap.energy.tables import stages_table
+
+    t = stages_table(collect(_run(tmp_path, 3600, 5)), profiles=("loihi1-andpool-neurons",))
+    assert set(t["cores"]) == {24} and set(t["fits"]) == {True}
+    t = stages_table(collect(_run(tmp_path, 900, 20, name="tn")), profiles=("truenorth",))
+    assert set(t["cores"]) == {5}

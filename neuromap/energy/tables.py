@@ -196,6 +196,7 @@ def stages_table(c: Counters, profiles=SNN_PROFILES, scenarios=("this-run", "pap
 
     import pandas as pd
 
+    from neuromap.energy.derived import network_mapping
     from neuromap.energy.profile import GROUPS
     from neuromap.energy.scenarios import scenario_energy
 
@@ -207,8 +208,8 @@ def stages_table(c: Counters, profiles=SNN_PROFILES, scenarios=("this-run", "pap
         prof = p if isinstance(p, Profile) else load_profile(p)
         for scen in scenarios:
             e, b = scenario_energy(c, prof, scen)
-            r = {"profile": prof.name, "scenario": scen, "cores": prof.mapping.cores,
-                 "fits": prof.mapping.fits}
+            cm = network_mapping(c, prof)     # this run's network on the chip, as the energy prices it
+            r = {"profile": prof.name, "scenario": scen, "cores": cm.cores, "fits": cm.fits}
             for g in GROUPS:
                 t, lo, hi = b[g] if g in prof.groups else (math.nan,) * 3
                 r[f"{g}_j"], r[f"{g}_j_low"], r[f"{g}_j_high"] = t / M, lo / M, hi / M
