@@ -128,3 +128,22 @@ def test_atomic_path_leaves_nothing_on_failure(tmp_path):
             p.write_text("half")
             raise ValueError
     assert list(tmp_path.iterdir()) == []
+
+
+def test_event_copies_as_bytes_are_the_field_copies():
+    """copy_events / concat_events / clone_events (16-byte records copied as bytes) give what numpy's
+    field-by-field copies give, for contiguous, strided and empty arrays."""
+    from neuromap.events import EVENT_DTYPE, clone_events, concat_events, copy_events
+
+    rng = np.random.default_rng(0)
+    a = np.zeros(1000, EVENT_DTYPE)
+    a["t"], a["x"], a["y"], a["p"] = np.sort(rng.integers(0, 2 ** 40, 1000)), rng.integers(0, 65535, 1000), \
+        rng.integers(0, 65535, 1000), rng.integers(0, 2, 1000)
+    parts = [a[:10], a[10:10], a[10:700:3], a[700:]]
+    np.testing.assert_array_equal(concat_events(parts), np.concatenate(parts))
+    np.testing.assert_array_equal(clone_events(a[::7]), a[::7].copy())
+    b = np.zeros(100, EVENT_DTYPE)
+    copy_events(b[::2], a[:50])
+    np.testing.assert_array_equal(b[::2], a[:50])
+    assert not b["t"][1::2].any()
+    assert concat_events([]).dtype == EVENT_DTYPE and clone_events(a[:0]).size == 0

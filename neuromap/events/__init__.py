@@ -28,8 +28,37 @@ from neuromap.errors import UserError
 
 EVENT_DTYPE = np.dtype([("t", np.int64), ("x", np.uint16), ("y", np.uint16), ("p", np.int8)], align=True)
 
+#: The same 16 bytes as one opaque record: what event arrays are copied as (:func:`copy_events`).
+_RAW = np.dtype((np.void, EVENT_DTYPE.itemsize))
+
 #: CeleX-5 (the paper's sensor), width x height.
 CELEX5_SENSOR = (1280, 800)
+
+
+def copy_events(dst: np.ndarray, src: np.ndarray) -> None:
+    """``dst[:] = src`` for EVENT_DTYPE arrays of one length, as a copy of bytes.
+
+    Why: numpy copies an aligned structured dtype with padding field by field; measured (numpy
+    1.26, 1 M events, this project's 2-core machine): ``b[:] = a`` 7.2 ms and ``a.copy()`` 8.6 ms,
+    against 0.4-0.6 ms for the same bytes as 16-byte records (2026-12-25)."""
+    dst.view(_RAW)[...] = src.view(_RAW)
+
+
+def concat_events(parts) -> np.ndarray:
+    """``np.concatenate(parts)`` for EVENT_DTYPE arrays, copied as bytes (:func:`copy_events`)."""
+    out = np.empty(sum(len(a) for a in parts), EVENT_DTYPE)
+    k = 0
+    for a in parts:
+        copy_events(out[k:k + len(a)], a)
+        k += len(a)
+    return out
+
+
+def clone_events(a: np.ndarray) -> np.ndarray:
+    """``a.copy()`` for an EVENT_DTYPE array, copied as bytes (:func:`copy_events`)."""
+    out = np.empty(len(a), EVENT_DTYPE)
+    copy_events(out, a)
+    return out
 
 
 def make_events(t, x, y, p, *, source: str = "events") -> np.ndarray:

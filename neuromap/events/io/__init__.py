@@ -70,7 +70,8 @@ from typing import Callable, Iterable, Iterator, Optional
 import numpy as np
 
 from neuromap.errors import UserError
-from neuromap.events import CELEX5_SENSOR, EVENT_DTYPE, Recording, _check_sensor, make_events
+from neuromap.events import (CELEX5_SENSOR, EVENT_DTYPE, Recording, _check_sensor, clone_events, concat_events,
+                             copy_events, make_events)
 from neuromap.atomic import atomic_path
 from neuromap.events.io._lend import Batch, check_in_place
 
@@ -482,7 +483,7 @@ class EventStream:
                         # straight into the output chunk, which is yielded once full
                         if pending:        # after arrays (fewer than n events): they come first
                             cur, fill = pool.take(), n_pending
-                            cur[:fill] = pending[0] if len(pending) == 1 else np.concatenate(pending)
+                            copy_events(cur[:fill], pending[0] if len(pending) == 1 else concat_events(pending))
                             pending, n_pending = [], 0
                         j = 0
                         while j < size:
@@ -501,13 +502,13 @@ class EventStream:
                                 del out, part
                         continue
                     if shift:
-                        raw = raw.copy()
+                        raw = clone_events(raw)
                         raw["t"] -= shift
                     _check_chunk(raw, self.n_events, last_t, W, H, path, src.max_gap_us)
                     last_t = self._accept(raw, last_t, shift)
                     if cur is not None:    # after columns: into the output chunk being filled
                         k = min(n - fill, raw.size)
-                        cur[fill:fill + k] = raw[:k]
+                        copy_events(cur[fill:fill + k], raw[:k])
                         fill += k
                         raw = raw[k:]
                         if fill == n:
@@ -519,7 +520,7 @@ class EventStream:
                     pending.append(raw)
                     n_pending += raw.size
                     while n_pending >= n:
-                        buf = pending[0] if len(pending) == 1 else np.concatenate(pending)
+                        buf = pending[0] if len(pending) == 1 else concat_events(pending)
                         yield buf[:n]
                         rest = buf[n:]
                         pending = [rest] if rest.size else []
@@ -529,7 +530,7 @@ class EventStream:
             if cur is not None and fill:
                 yield cur[:fill]
             if n_pending:
-                yield pending[0] if len(pending) == 1 else np.concatenate(pending)
+                yield pending[0] if len(pending) == 1 else concat_events(pending)
             self.t_last = last_t
             _check_count(path, src.n_events_stored, self.n_events)
             if self.n_events == 0 and not self.allow_empty:
@@ -653,7 +654,7 @@ def _pack_checked(cols, offset: int, last_t, W: int, H: int, path, max_gap, shif
     _check_chunk(ev, offset, last_t, W, H, path, max_gap)
     if out is None:
         return ev
-    out[:] = ev
+    copy_events(out, ev)
     return out
 
 
@@ -751,8 +752,8 @@ def read_recording(path: str | os.PathLike, *, allow_empty: bool = False, sensor
         memory.check(2 * n * EVENT_DTYPE.itemsize, f"{path}: reading the whole recording ({n:,} events so far)")
         parts.append(part)
     if len(parts) == 1 and parts[0].base is not None:
-        parts[0] = parts[0].copy()      # a view (of a decoder's shared memory, say): a recording owns its events
-    events = np.concatenate(parts) if len(parts) > 1 else (parts[0] if parts else np.empty(0, EVENT_DTYPE))
+        parts[0] = clone_events(parts[0])      # a view (of a decoder's shared memory, say): a recording owns its events
+    events = concat_events(parts) if len(parts) > 1 else (parts[0] if parts else np.empty(0, EVENT_DTYPE))
     del parts
     meta = dict(stream.meta)
     meta["sensor_from_file"] = stream.sensor_source == "file"

@@ -37,7 +37,7 @@ from typing import Iterator, Optional, Union
 import numpy as np
 
 from neuromap.errors import UserError
-from neuromap.events import EVENT_DTYPE
+from neuromap.events import EVENT_DTYPE, clone_events
 from neuromap.events.io._lend import Batch, lendable
 
 TIMEOUT_S = float(os.environ.get("NEUROMAP_DECODER_TIMEOUT_S", "120"))
@@ -345,13 +345,13 @@ def _replies(w: _Worker, source, label: str, peers=()) -> Iterator[Union[dict, n
                         slot, count = struct.unpack("<BQ", payload)
                         if w.shm is None or slot >= N_SLOTS or count * EVENT_DTYPE.itemsize > SLOT_BYTES:
                             raise ValueError("bad shared-memory record")
-                        items.append(np.frombuffer(w.shm, dtype=EVENT_DTYPE, count=count,
-                                                   offset=slot * SLOT_BYTES).copy())
+                        items.append(clone_events(np.frombuffer(w.shm, dtype=EVENT_DTYPE, count=count,
+                                                                offset=slot * SLOT_BYTES)))
                         w.conn.send_bytes(b"A" + bytes([slot]))     # the slot is free again
                     elif tag == b"C":
                         if payload.nbytes % EVENT_DTYPE.itemsize:
                             raise ValueError("partial event")
-                        items.append(np.frombuffer(payload, dtype=EVENT_DTYPE).copy())
+                        items.append(clone_events(np.frombuffer(payload, dtype=EVENT_DTYPE)))
                     elif tag == b"J":
                         msg = json.loads(bytes(payload).decode())
                         if msg.get("end") or "error" in msg or "user_error" in msg:

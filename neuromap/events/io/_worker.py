@@ -489,6 +489,16 @@ def _cat(parts):
         return parts[0]
     if isinstance(parts[0], tuple):
         return tuple(np.concatenate([p[i] for p in parts]) for i in range(4))
+    return _concat(parts)
+
+
+def _concat(parts):
+    """``np.concatenate`` of record arrays of one dtype as bytes (numpy copies a padded structured
+    dtype field by field: 4-6x slower, :func:`neuromap.events.copy_events`)."""
+    dt = parts[0].dtype
+    if dt.names and all(p.dtype == dt for p in parts):
+        raw = np.dtype((np.void, dt.itemsize))
+        return np.concatenate([p.view(raw) for p in parts]).view(dt)
     return np.concatenate(parts)
 
 
@@ -536,7 +546,7 @@ def _batched(items, n: int, keep_columns: bool = False):
             pending, size = [], 0
         if not isinstance(item, np.ndarray):
             if pending:
-                yield np.concatenate(pending) if len(pending) > 1 else pending[0]
+                yield _concat(pending) if len(pending) > 1 else pending[0]
                 pending, size = [], 0
             yield item
             continue
@@ -545,7 +555,7 @@ def _batched(items, n: int, keep_columns: bool = False):
         pending.append(item)
         size += item.size
         if size >= n:
-            buf = np.concatenate(pending) if len(pending) > 1 else pending[0]
+            buf = _concat(pending) if len(pending) > 1 else pending[0]
             k = 0
             while buf.size - k >= n:
                 yield buf[k:k + n]

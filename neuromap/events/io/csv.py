@@ -33,7 +33,7 @@ import numpy as np
 import pandas as pd
 
 from neuromap.errors import UserError
-from neuromap.events import CELEX5_SENSOR, EVENT_DTYPE, Recording
+from neuromap.events import CELEX5_SENSOR, EVENT_DTYPE, Recording, copy_events
 from neuromap.events.io import ChunkPool, Format, Source, register
 from neuromap.events.io._csv_pandas import pandas_chunks as _pandas_chunks
 
@@ -261,7 +261,7 @@ def _fast_chunks(path: Path, n: int, skip_rows: int, state: dict):
             j = 0
             while j < len(rows):
                 c = min(n - out[1], len(rows) - j)
-                out[0][out[1]:out[1] + c] = rows[j:j + c]
+                copy_events(out[0][out[1]:out[1] + c], rows[j:j + c])
                 out[1] += c
                 j += c
                 if out[1] == n:
