@@ -16,7 +16,9 @@ before, after one plain read of the file so that the virtual disk's host cache i
 both readers, :func:`_drop_cache`; only that file, so other users of the machine are not
 disturbed) and **warm** (read again
 at once), neuromap first in odd rounds and the library first in even ones. Medians of
-``NEUROMAP_BENCH_IO_ROUNDS`` rounds (default 5), printed as ``[io] ...`` lines
+``NEUROMAP_BENCH_IO_ROUNDS`` rounds (default 7: one round's ratio spans up to 2x within a run on
+this shared virtual machine, e.g. AEDAT4 cold 0.39-0.98 around a median of 0.90, so the median of
+5 moved by more than the margin), printed as ``[io] ...`` lines
 in M events/s with the ratio library time / neuromap time (1.0: as fast as the library; the target
 is >= 0.8, i.e. neuromap within 1.25x): the median over the rounds of each round's ratio (the two
 reads of a round ran side by side, so a drift of the machine's speed between rounds cancels), with
@@ -53,7 +55,7 @@ from neuromap.events import io
 from neuromap.events import EVENT_DTYPE, Recording
 
 N_EVENTS = int(os.environ.get("NEUROMAP_BENCH_IO_EVENTS", 20_000_000))
-ROUNDS = int(os.environ.get("NEUROMAP_BENCH_IO_ROUNDS", 5))
+ROUNDS = int(os.environ.get("NEUROMAP_BENCH_IO_ROUNDS", 7))
 SENSOR = (1280, 800)
 DURATION_US = N_EVENTS          # 1 M events/s
 FORMATS = (".npz", ".npz(stored)", ".csv", ".h5", ".aedat4", ".dat", ".raw", ".raw(evt3)")

@@ -6,7 +6,9 @@ packets in file order); its ``width``/``height`` from the stream info give the s
 the camera its ``source`` names, :mod:`neuromap.events.io.cameras`, else the events). A
 ``neuromapDurationUs`` attribute in the stream's info node (written by :func:`write`) restores the
 recording's duration, and ``neuromapEvents`` (the event count) reveals a file cut at a packet
-boundary.
+boundary. A file of two stripes or more (:data:`STRIPE_BYTES`) that is in the page cache is decoded
+by two decoder processes at once, each fed every other group of packets (:func:`stripes`,
+:class:`StripeFeed`).
 
 Writing: ``dv_processing.io.MonoCameraWriter`` with an event-only configuration (LZ4 compression),
 camera name ``neuromap``, resolution = sensor size. dv-processing 2.0 offers no numpy -> EventStore
