@@ -145,6 +145,46 @@ def _parse_kernel():
                 d = nb.uint32(buf[pos]) - nb.uint32(48)
             return v, nd, pos
 
+        @nb.njit(cache=True, nogil=True, inline="always")
+        def checked_row(buf, pos, end, final):  # pragma: no cover - compiled
+            """One row with an end check at every byte: (t, x, y, p, position, status: -1 read,
+            else :func:`parse`'s status for the row)."""
+            if pos >= end:
+                return 0, 0, 0, 0, pos, 0
+            t, pos, st = field(buf, pos, end, final, 18, 999999999999999999)   # t: 1-18 digits
+            if st >= 0:
+                return 0, 0, 0, 0, pos, st
+            x, pos, st = field(buf, pos, end, final, 5, 65535)                 # x: 1-5 digits
+            if st >= 0:
+                return 0, 0, 0, 0, pos, st
+            y, pos, st = field(buf, pos, end, final, 5, 65535)                 # y: 1-5 digits
+            if st >= 0:
+                return 0, 0, 0, 0, pos, st
+            neg = pos < end and buf[pos] == 45      # p: 0, 1 or -1
+            if neg:
+                pos += 1
+            if pos >= end:
+                return 0, 0, 0, 0, pos, 2 if final else 0
+            c = buf[pos]
+            if c == 49:
+                pv = 0 if neg else 1       # -1 is stored as 0, as the other readers do
+            elif c == 48 and not neg:
+                pv = 0
+            else:
+                return 0, 0, 0, 0, pos, 2
+            pos += 1
+            if pos < end and buf[pos] == 13:
+                pos += 1
+            if pos < end:          # the line end (the file's last row may have none)
+                if buf[pos] != 10:
+                    return 0, 0, 0, 0, pos, 2
+                pos += 1
+            elif not final:
+                return 0, 0, 0, 0, pos, 0
+            elif buf[pos - 1] == 13:       # a lone carriage return at the end of the file
+                return 0, 0, 0, 0, pos, 2
+            return t, x, y, pv, pos, -1
+
         @nb.njit(cache=True, nogil=True)
         def parse(buf, pos, end, final, out, k):  # pragma: no cover - compiled
             n_out = out.shape[0]
@@ -153,7 +193,7 @@ def _parse_kernel():
                 if pos + ROOM <= end:
                     # a row this parser reads is at most 35 bytes (18 + 5 + 5 digits, 3 commas,
                     # "-1", "\r\n"), and no loop below looks further than that past its start,
-                    # so no byte needs an end check: the same rows and statuses as the loop after
+                    # so no byte needs an end check: the same rows and statuses as checked_row
                     t, nd, pos = digits(buf, pos, 19)
                     if buf[pos] != 44 or nd == 0 or nd > 18:
                         return start, k, 2
@@ -180,47 +220,10 @@ def _parse_kernel():
                     if buf[pos] != 10:
                         return start, k, 2
                     pos += 1
-                    e = out[k]
-                    e.t = t
-                    e.x = x
-                    e.y = y
-                    e.p = pv
-                    k += 1
-                    continue
-                if pos >= end:
-                    return start, k, 0
-                t, pos, st = field(buf, pos, end, final, 18, 999999999999999999)   # t: 1-18 digits
-                if st >= 0:
-                    return start, k, st
-                x, pos, st = field(buf, pos, end, final, 5, 65535)                 # x: 1-5 digits
-                if st >= 0:
-                    return start, k, st
-                y, pos, st = field(buf, pos, end, final, 5, 65535)                 # y: 1-5 digits
-                if st >= 0:
-                    return start, k, st
-                neg = pos < end and buf[pos] == 45      # p: 0, 1 or -1
-                if neg:
-                    pos += 1
-                if pos >= end:
-                    return start, k, 2 if final else 0
-                c = buf[pos]
-                if c == 49:
-                    pv = 0 if neg else 1       # -1 is stored as 0, as the other readers do
-                elif c == 48 and not neg:
-                    pv = 0
                 else:
-                    return start, k, 2
-                pos += 1
-                if pos < end and buf[pos] == 13:
-                    pos += 1
-                if pos < end:          # the line end (the file's last row may have none)
-                    if buf[pos] != 10:
-                        return start, k, 2
-                    pos += 1
-                elif not final:
-                    return start, k, 0
-                elif buf[pos - 1] == 13:       # a lone carriage return at the end of the file
-                    return start, k, 2
+                    t, x, y, pv, pos, st = checked_row(buf, pos, end, final)
+                    if st >= 0:
+                        return start, k, st
                 e = out[k]
                 e.t = t
                 e.x = x
