@@ -1203,10 +1203,8 @@ def test_damaged_files_read_the_same_with_and_without_lending(tmp_path, monkeypa
 
 
 # ------------------------------------------------------------- striped decoding (two decoders)
-@pytest.fixture
-def small_stripes(monkeypatch):
-    """Stripes of two chunks (the smallest), and a count of the reads that were striped."""
-    monkeypatch.setattr(_striped, "STRIPE_MIN_EVENTS", 0)
+def count_striped(monkeypatch) -> list:
+    """The stripe sizes (or plans) of the reads decoded in stripes from now on, as they happen."""
     calls = []
     real = _striped.striped
 
@@ -1216,6 +1214,13 @@ def small_stripes(monkeypatch):
 
     monkeypatch.setattr(_striped, "striped", counted)
     return calls
+
+
+@pytest.fixture
+def small_stripes(monkeypatch):
+    """Stripes of two chunks (the smallest), and a count of the reads that were striped."""
+    monkeypatch.setattr(_striped, "STRIPE_MIN_EVENTS", 0)
+    return count_striped(monkeypatch)
 
 
 def _outcome(f, n=500):

@@ -5,11 +5,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from test_io import count_striped
 
 from neuromap.errors import UserError
 from neuromap.events import Recording
 from neuromap.events import io
-from neuromap.events.io import _sandbox, _striped, aedat4
+from neuromap.events.io import _sandbox, aedat4
 
 SENSOR = (64, 48)
 
@@ -47,15 +48,7 @@ def _with_frames(path, ev, every: int = 3000):
 def striped_calls(monkeypatch):
     """Stripes of one packet or more (every packet its own stripe), and the plans of the reads that were striped."""
     monkeypatch.setattr(aedat4, "STRIPE_BYTES", 1)
-    calls = []
-    real = _striped.striped
-
-    def counted(*a, **kw):
-        calls.append(a[3])
-        return real(*a, **kw)
-
-    monkeypatch.setattr(_striped, "striped", counted)
-    return calls
+    return count_striped(monkeypatch)
 
 
 def _outcome(f, n):
