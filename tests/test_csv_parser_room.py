@@ -1,5 +1,5 @@
 """neuromap's numba CSV parser reads a row without end checks where the buffer holds at least
-:data:`neuromap.events.io.csv.ROOM` bytes after its start: every odd row of the crafted variants,
+:data:`neuromap.events.io._csv_kernel.ROOM` bytes after its start: every odd row of the crafted variants,
 followed by enough rows for that room, and digit runs longer than any field, give the same
 events or the same error as pyarrow and pandas reading the file without the parser."""
 from __future__ import annotations
