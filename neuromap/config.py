@@ -5,11 +5,33 @@ name (``hexapod_gait``) or a path, checks types, ranges and relations (``v_rest 
 v_exc``, ``0 <= w_min <= w_max``, ``converged_loops <= max_loops``...), and
 :meth:`ModelConfig.to_toml` writes the fully resolved form that goes into a trained model
 directory as ``model.toml``.
+
+Limits of single values are :data:`LIMITS` (each with the reason for its bounds) and the two
+whole-number rules below, defined here once:
+
+- ``dt`` is a whole number of microseconds, at least 1 us: frames are cut from the events'
+  microsecond timestamps with a window of ``round(dt * 1e6)`` us (the framing contract,
+  :mod:`neuromap.frames.binning`: a positive whole number of microseconds), which equals dt only
+  then (1e-7 s gave a window of 0 us);
+- ``refractory`` is a whole number of steps of dt (0 included), at most 2^31 - 1 steps (Lava fixed
+  point's refractory register): a neuron is held at v_reset for whole steps, and 0.5 s at dt =
+  0.04 s would silently be 12 steps (0.48 s), 0.02 s none. The rule NIR import applies to a graph's
+  ``neuromap_refractory_s`` (:mod:`neuromap.nir.nodes`), with the same relative tolerance
+  :data:`WHOLE_TOL`; the refused value's message gives the two nearest whole-step values. A model
+  of an imported NIR graph (its name starts with ``nir:``, :mod:`neuromap.nir.model`) is exempt:
+  its network's refractory periods are its nodes', and its ``refractory`` key is not used.
+
+A region of interest must be square (:func:`square_roi_problem`: ``n_inputs`` comes from its
+width), in a model file and on ``--roi`` (:func:`neuromap.frames.roi.roi_from_arg`). A model file
+that sets ``and_block`` to another value than the paper's 10 while ``roi = "auto"`` and
+``auto_pool = true`` (the block is then chosen from the robot's extent) loads with a
+:class:`ModelWarning` saying so and how to keep it (``auto_pool = false``).
 """
 from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 from dataclasses import dataclass, fields
 from pathlib import Path
 
@@ -19,6 +41,60 @@ from neuromap.toml_io import dumps_toml, load_toml
 
 #: The hexapod's legs: one output neuron each (paper Sec. III-B).
 N_LEGS = 6
+
+#: Relative tolerance of "a whole number" (of microseconds for dt, of steps for refractory): a value
+#: stored as float32 (NIR files: 0.04 s is 0.0399999991 s) still counts; neuromap.nir.nodes.REL_TOL.
+WHOLE_TOL = 1e-6
+#: Lava fixed point counts refractory steps in an int32 register (neuromap.nir.nodes.MAX_REFRACTORY_STEPS).
+MAX_REFRACTORY_STEPS = 2**31 - 1
+#: The name prefix neuromap.nir.model gives the model of an imported graph (its refractory is unused).
+IMPORTED_PREFIX = "nir:"
+
+#: Ranges of single values, defined here once: key -> (low, low included, high, unit, reason).
+LIMITS = {
+    "cpg_cycle": (0.1, True, 60.0, "s",
+                  "the student's servos are sampled every 10 ms (neuromap.task.student), so a shorter cycle has "
+                  "fewer than 10 samples (5 in its swing); a leg is busy for a whole cycle per spike (spikes "
+                  "meanwhile are dropped) and the trajectory runs a cycle past the recording, so one of over a "
+                  "minute is no gait (neuromap's synthetic experts step every 0.2-20 s)"),
+    "hip_amplitude": (0.0, False, math.pi / 2, "rad",
+                      "the hip swings by +-hip_amplitude about its rest angle: 0 does not move the leg and a "
+                      "negative value swings it backwards first; 90 deg is a standard 180-degree hobby servo's "
+                      "half range, further the leg would sweep into the body and its neighbours"),
+    "lift_amplitude": (0.0, False, math.pi / 2, "rad",
+                       "a leg swings where its lift is above 0 (StudentRun.swing, read by the gait scores), so 0 "
+                       "or less never swings one; 90 deg is the servo's half range, further the foot would rise "
+                       "over the body"),
+}
+
+
+class ModelWarning(UserWarning):
+    """A model file value that neuromap will not use as given (printed as one ``warning:`` line)."""
+
+
+def whole_steps(value: float, step: float) -> int | None:
+    """``value / step`` as an int when it is a whole number to a relative :data:`WHOLE_TOL`, else None."""
+    n = value / step
+    k = round(n)
+    return int(k) if abs(n - k) <= WHOLE_TOL * max(1.0, k) else None
+
+
+def _nearest(value: float, step: float, low: int = 0, steps: bool = True) -> str:
+    """The two whole multiples of ``step`` nearest ``value`` (at least ``low`` of them), for a message:
+    in seconds, with their number of steps when ``steps``."""
+    k = max(math.floor(value / step), low)
+    opts = [k] if k * step > value else [k, k + 1]
+    return " or ".join(f"{j * step:.9g} s" + (f" ({j} step{'s' * (j != 1)})" if steps else "") for j in opts)
+
+
+def square_roi_problem(w: int, h: int) -> str | None:
+    """Why a ``w`` x ``h`` region of interest cannot feed the SNN (None if it can): its input is one
+    square image, ``n_inputs = (roi width / and_block)^2`` (the paper's 600x600 I0 -> 60x60 I10)."""
+    if w == h:
+        return None
+    return (f"{w}x{h} is not square: the network's input is a square image, (side / and_block)^2 pixels "
+            f"from the region's width (the paper's 600x600 -> 60x60), so a {w}x{h} region would give frames of "
+            f"another size than the model takes; give a square region X,Y,S,S or auto")
 
 
 @dataclass(frozen=True)
@@ -71,7 +147,8 @@ class ModelConfig:
     # ---- derived ------------------------------------------------------------------------
     @property
     def refractory_steps(self) -> int:
-        """Steps a neuron stays at v_reset after a spike: round(refractory / dt)."""
+        """Steps a neuron stays at v_reset after a spike: refractory / dt, a whole number (the
+        loader refuses any other refractory period, module doc)."""
         return int(round(self.refractory / self.dt))
 
     @property
@@ -129,6 +206,8 @@ def _validated(cfg: ModelConfig, source: str) -> ModelConfig:
     def bad(msg):
         raise UserError(f"{source}: {msg}")
 
+    if not isinstance(cfg.name, str):
+        bad(f"name must be a string, got {cfg.name!r}")
     for k in _INT:
         v = getattr(cfg, k)
         if isinstance(v, bool) or not isinstance(v, int):
@@ -193,9 +272,36 @@ def _validated(cfg: ModelConfig, source: str) -> ModelConfig:
             bad(f"roi {list(r)} must have x, y >= 0 and w, h > 0")
         if r[2] % cfg.and_block or r[3] % cfg.and_block:
             bad(f"roi size {r[2]}x{r[3]} must be a multiple of and_block {cfg.and_block}")
+        if (why := square_roi_problem(r[2], r[3])) is not None:
+            bad(f"roi {list(r)}: {why}")
     elif cfg.roi_size % cfg.and_block:
         bad(f"roi_size {cfg.roi_size} must be a multiple of and_block {cfg.and_block}")
+    for k, (lo, lo_in, hi, unit, why) in LIMITS.items():
+        v = getattr(cfg, k)
+        if not ((lo <= v) if lo_in else (lo < v)) or not v <= hi:
+            deg = f" ({math.degrees(lo):g} to {math.degrees(hi):g} deg)" if unit == "rad" else ""
+            bad(f"{k} = {v:g} {unit} is outside {'[' if lo_in else '('}{lo:g}, {hi:g}] {unit}{deg}: {why}")
+    _check_steps(cfg, bad)
     return cfg
+
+
+def _check_steps(cfg: ModelConfig, bad) -> None:
+    """The two whole-number rules of the module doc: dt in microseconds, refractory in steps."""
+    us = whole_steps(cfg.dt, 1e-6)
+    if us is None or us < 1:
+        bad(f"dt = {cfg.dt:g} s is not a whole number of microseconds of at least 1 us: frames are cut from "
+            f"the events' microsecond timestamps with a window of round(dt * 1e6) = {round(cfg.dt * 1e6)} us "
+            f"(neuromap.frames.binning), which would not be dt; give {_nearest(cfg.dt, 1e-6, 1, steps=False)}")
+    if cfg.name.startswith(IMPORTED_PREFIX):
+        return
+    n = cfg.refractory / cfg.dt
+    if n > MAX_REFRACTORY_STEPS:
+        bad(f"refractory = {cfg.refractory:g} s is more than {MAX_REFRACTORY_STEPS} steps of dt = {cfg.dt:g} s "
+            f"(Lava fixed point counts them in an int32 register)")
+    if whole_steps(cfg.refractory, cfg.dt) is None:
+        bad(f"refractory = {cfg.refractory:g} s is not a whole number of steps of dt = {cfg.dt:g} s ({n:.6g} "
+            f"steps): a neuron is held at v_reset for whole steps, and rounding would change the period; give "
+            f"{_nearest(cfg.refractory, cfg.dt)}")
 
 
 def model_from_dict(d: dict, source: str = "model") -> ModelConfig:
@@ -218,7 +324,16 @@ def model_from_dict(d: dict, source: str = "model") -> ModelConfig:
     for k in _FLOAT:
         if k in kw and isinstance(kw[k], int) and not isinstance(kw[k], bool):
             kw[k] = float(kw[k])
-    return _validated(ModelConfig(**kw), source)
+    cfg = _validated(ModelConfig(**kw), source)
+    default = ModelConfig.and_block
+    if "and_block" in d and cfg.and_block != default and cfg.roi == "auto" and cfg.auto_pool:
+        warnings.warn(f"{source}: and_block = {cfg.and_block} is not used: with roi = \"auto\" and auto_pool = "
+                      f"true the Andpool block is chosen from the robot's measured extent, so that I10 stays "
+                      f"{cfg.input_side}x{cfg.input_side} ({default} for the paper's robot); set auto_pool = false "
+                      f"to keep and_block = {cfg.and_block} (the auto region is then roi_size = {cfg.roi_size} px, "
+                      f"I10 {cfg.roi_size // cfg.and_block}x{cfg.roi_size // cfg.and_block})",
+                      ModelWarning, stacklevel=2)
+    return cfg
 
 
 def load_model(name_or_path: str | Path = "hexapod_gait") -> ModelConfig:

@@ -7,7 +7,8 @@ import sys
 
 def add_roi_arg(p) -> None:
     p.add_argument("--roi", default=None, metavar="auto|X,Y,W,H",
-                   help="region of interest on the sensor (default: the model's; 'auto' finds the robot)")
+                   help="region of interest on the sensor, square (W = H: the network's input is a square "
+                        "image; default: the model's; 'auto' finds the robot)")
 
 
 def add_deadline_arg(p) -> None:

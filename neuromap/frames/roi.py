@@ -200,13 +200,19 @@ def activity_map(data, sensor_size, window_us: int = 40_000) -> np.ndarray:
 
 
 def roi_from_arg(text, block: int = 10):
-    """``--roi`` text -> 'auto', an (x, y, w, h) with its syntax and block multiple checked, or None
+    """``--roi`` text -> 'auto', an (x, y, w, h) with its syntax, block multiple and squareness
+    checked (the SNN's input is one square image: :func:`neuromap.config.square_roi_problem`), or None
     when no --roi was given (use the model's). Whether it lies inside the sensor is checked when the
     recording is opened (:func:`neuromap.preprocess.preprocess_path` with ``roi_flag="--roi"``), so
     the recording is not opened just to read its sensor size."""
+    from neuromap.config import square_roi_problem
+
     if text is None:
         return None
-    return parse_roi(text, None, block)
+    roi = parse_roi(text, None, block)
+    if roi != "auto" and (why := square_roi_problem(roi[2], roi[3])) is not None:
+        raise UserError(f"--roi {','.join(map(str, roi))}: {why}")
+    return roi
 
 
 class ActivityAccumulator:

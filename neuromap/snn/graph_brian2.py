@@ -86,10 +86,12 @@ def _simulate(b2, s_in, net, res):
     from brian2 import Network as BNet, NeuronGroup, SpikeGeneratorGroup, SpikeMonitor, StateMonitor, Synapses, second
 
     T = len(s_in)
-    dt = net.dt * second
+    # not named dt: Brian2 resolves the code strings' names in this frame too, and a local dt
+    # beside the groups' own dt (timestep(t - lastspike_post, dt) below) made it warn at every run
+    step = net.dt * second
     objs, groups, mons = [], {}, {}
     k_idx, i_idx = np.nonzero(s_in)
-    gen = SpikeGeneratorGroup(net.n_inputs, i_idx.astype(np.int64), k_idx * dt, dt=dt, when="start",
+    gen = SpikeGeneratorGroup(net.n_inputs, i_idx.astype(np.int64), k_idx * step, dt=step, when="start",
                               sorted=True, name="frames")
     objs.append(gen)
     for j, p in enumerate(net.populations):
@@ -100,8 +102,8 @@ def _simulate(b2, s_in, net, res):
         if p.spiking:
             kw = {"threshold": "v > v_threshold", "reset": "v = v_reset\nI = 0" if reset_i else "v = v_reset"}
             if p.refractory_steps > 0:
-                kw["refractory"] = (p.refractory_steps + 1) * dt
-        g = NeuronGroup(p.n, eq, method="euler", dt=dt, name=f"pop{j}", **kw)
+                kw["refractory"] = (p.refractory_steps + 1) * step
+        g = NeuronGroup(p.n, eq, method="euler", dt=step, name=f"pop{j}", **kw)
         g.r = p.r
         if p.spiking:
             g.v_threshold = p.v_threshold
@@ -126,8 +128,8 @@ def _simulate(b2, s_in, net, res):
             g.resetter["spike"].when, g.resetter["spike"].order = "groups", 10 * j + 5
         groups[p.name] = g
         objs.append(g)
-        mons[p.name] = (StateMonitor(g, "v", record=True, when="groups", order=10 * j + 6, dt=dt, name=f"vmon{j}"),
-                        StateMonitor(g, "I", record=True, when="groups", order=10 * j + 1, dt=dt, name=f"imon{j}")
+        mons[p.name] = (StateMonitor(g, "v", record=True, when="groups", order=10 * j + 6, dt=step, name=f"vmon{j}"),
+                        StateMonitor(g, "I", record=True, when="groups", order=10 * j + 1, dt=step, name=f"imon{j}")
                         if p.cuba else None,
                         SpikeMonitor(g, name=f"smon{j}") if p.spiking else None)
         objs.extend(m for m in mons[p.name] if m is not None)
@@ -141,14 +143,14 @@ def _simulate(b2, s_in, net, res):
         if p.cuba and p.spiking and p.reset_current and p.refractory_steps > 0:
             # I held at 0 while refractory: written out, not_refractory is updated after this slot
             on_pre += f" * int(timestep(t - lastspike_post, dt) > {int(p.refractory_steps)})"
-        syn = Synapses(src, groups[pr.dst], model="w : 1 (constant)", on_pre=on_pre, dt=dt, name=f"syn{q}")
+        syn = Synapses(src, groups[pr.dst], model="w : 1 (constant)", on_pre=on_pre, dt=step, name=f"syn{q}")
         jj, ii = np.nonzero(pr.weight)
         syn.connect(i=ii.astype(np.int64), j=jj.astype(np.int64))
         syn.w = pr.weight[jj, ii]
         syn.pre.when, syn.pre.order = "groups", 10 * net.index(pr.dst) + (0 if p.cuba else 3)
         objs.append(syn)
     bnet = BNet(*objs)
-    bnet.run(T * dt)
+    bnet.run(T * step)
     for p in net.populations:
         vm, im, sm = mons[p.name]
         res.v[p.name] = np.asarray(vm.v).T.copy()
