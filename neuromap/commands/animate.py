@@ -1,7 +1,7 @@
 """``neuromap animate RUN_DIR --out RUN.gif|RUN.mp4``: watch the student imitate.
 
-Frame by frame, side by side: the expert's 40 ms event frame in the region of interest, the I10
-image the SNN sees, the six neurons' membrane potentials and spikes, and the student hexapod from
+Frame by frame, side by side: the expert's event frame (one per SNN step of the run's dt) in the
+region of interest, the I10 image the SNN sees, the six neurons' membrane potentials and spikes, and the student hexapod from
 above moving its legs (student.csv). GIF needs nothing extra (Pillow); MP4 needs ffmpeg.
 """
 from __future__ import annotations
@@ -14,7 +14,8 @@ def add_parser(sub) -> None:
     p.add_argument("--out", required=True, help="animation file to write: .gif (Pillow) or .mp4 (ffmpeg)")
     p.add_argument("--start", type=float, default=None, help="first frame, seconds into the run (default 0)")
     p.add_argument("--duration", type=float, default=None, help="seconds to show (default: to the end)")
-    p.add_argument("--step", type=int, default=1, help="show every STEP-th 40 ms frame (default 1)")
+    p.add_argument("--step", type=int, default=1,
+                   help="show every STEP-th frame (one per SNN step of the run's dt; default 1)")
     p.add_argument("--fps", type=float, default=None, help="frames per second (default: real time)")
     p.add_argument("--dpi", type=int, default=60, help="resolution (dots per inch of an 11x3 inch figure; default 60: 660x180 pixels)")
     p.add_argument("--poster", default=None, help="also write a still (the shown frame with the most lit I10 pixels) as a PNG here")

@@ -24,6 +24,8 @@ beyond 63 steps) has no Loihi fixed-point state: :func:`fixed_point_run` then ra
 :class:`UserError` saying so, and the counters (:func:`neuromap.energy.counters.collect`) fall back
 to counting steps with input or a spike, with that reason in ``meta['active_updates']``; the
 SANA-FE check, which simulates the mapped network, is then left out with the same reason.
+:func:`loihi1_problems` lists everything of a model that Loihi 1 cannot hold, in the words of the
+definitions ``lava-fixed`` refuses it by (the energy report's "fits" says which, not only cores).
 """
 from __future__ import annotations
 
@@ -74,6 +76,23 @@ def model_of(run_dir) -> tuple[object, np.ndarray, str]:
         p = run_dir / m
     cfg, w = load_trained(p)
     return cfg, w, str(p)
+
+
+def loihi1_problems(cfg, w: np.ndarray | None = None) -> list[str]:
+    """What of model ``cfg`` (weights ``w``) Loihi 1 cannot hold, one phrase each (empty: all of it).
+
+    The same definitions ``lava-fixed`` refuses a model by, not restated here: the chip's limits of
+    :func:`neuromap.loihi.mapping.loihi1_limits` (the refractory clamp) and whatever else
+    :func:`neuromap.loihi.mapping.map_model` cannot put into Loihi 1's integer parameters (12-bit
+    decays, a threshold of at least 1)."""
+    from neuromap.loihi.mapping import loihi1_limits, map_model
+
+    problems = list(loihi1_limits(cfg))
+    try:
+        map_model(cfg, w, chip_limits=False)
+    except UserError as exc:
+        problems.append(str(exc))
+    return problems
 
 
 def fixed_point_run(s: np.ndarray, cfg, w: np.ndarray, model_dir: str = "") -> FixedPointRun:

@@ -1,8 +1,8 @@
 r"""Baselines: the same pipeline on a microcontroller, the robot's single-board computer and a GPU
 (``energy/baselines.toml``, every figure with its source or marked an estimate).
 
-Per 40 ms frame with E DVS events, P = W x H bitmap pixels, B blocks of b x b, L lit I10 pixels,
-n neurons (the run's counters):
+Per frame (of the run's dt, 40 ms by default) with E DVS events, P = W x H bitmap pixels, B blocks
+of b x b, L lit I10 pixels, n neurons (the run's counters):
 
 .. math::
 
@@ -14,7 +14,7 @@ row-slices, add one weight per lit input and neuron, update n neurons; for a net
 NIR, n L is its counted synaptic ops per frame, every projection's, and n all its neurons); the MCU
 sleeps for the rest of the frame (sleep power not priced). The single-board computer and the GPU
 module are powered for the whole frame: :math:`E = P_{board}\,\Delta t`, whatever the work (their
-busy time is far below 40 ms; what it costs beyond idle is inside the power range).
+busy time is far below a frame; what it costs beyond idle is inside the power range).
 """
 from __future__ import annotations
 

@@ -14,7 +14,8 @@ from neuromap.errors import UserError
 #: What is summed: "snn", "andpool_switching" (the Andpool's dynamic terms, no leakage: the paper's
 #: 'Boolean computing'), "snn+andpool_switching", "stages" (every stage of the system, leakage
 #: included, no chip static power), "stages+static" (plus chip static power, always-on) and
-#: "stages+static-gated" (the chip power-gated between frames).
+#: "stages+static-gated" (the chip power-gated between frames); which priced lines each sums, for its value
+#: and for the words beside it alike: :func:`claim_lines`.
 CLAIMS = (
     ("SNN ≈ 5 nJ per leg movement", "movement", "snn", (1.7e-9, 5.1e-9),
      "'The input fires 1~3 spikes during the movement of a single leg ... around 5nJ': 1-3 x 1.7 nJ = 1.7-5.1 nJ"),
@@ -43,62 +44,102 @@ def factor_text(v: float, lo: float, hi: float) -> tuple[float, str]:
     return 1.0, "within"
 
 
-def claim_sum(e: Energy, what: str) -> tuple[float, float, float]:
-    def lines(pred):
-        ls = [ln for ln in e.lines if pred(ln)]
-        return (sum(ln.energy_j for ln in ls), sum(ln.energy_low_j for ln in ls), sum(ln.energy_high_j for ln in ls))
-
-    sw = lines(lambda ln: ln.group == "andpool" and not ln.counter.endswith("_seconds"))
+def claim_lines(e: Energy, what: str) -> list:
+    """The priced lines of ``e`` whose sum is the value of a claim that sums ``what`` (:data:`CLAIMS`):
+    the one definition the claim's value (:func:`claim_sum`, :func:`judge_claims`) and the words
+    beside it (its largest part, its composition) are both computed from, so that they describe
+    the same quantity. The Andpool's switching is its dynamic terms (every Andpool line but the
+    leakage ones, priced per second); ``stages+static*`` adds the chip's static line, which replaces
+    the SNN's events where the profile's per-event figures already hold static power (TrueNorth's
+    all-in 26 pJ: :attr:`neuromap.energy.profile.Static.inside_unit_energies`)."""
+    snn = [ln for ln in e.lines if ln.group == "snn"]
+    switching = [ln for ln in e.lines if ln.group == "andpool" and not ln.counter.endswith("_seconds")]
     if what == "snn":
-        return e.snn
+        return snn
     if what == "andpool_switching":
-        return sw
+        return switching
     if what == "snn+andpool_switching":
-        return tuple(a + b for a, b in zip(e.snn, sw))
-    return e.total
+        return snn + switching
+    if what == "stages":
+        return list(e.lines)
+    if what.startswith("stages+static"):
+        inside = e.profile.static is not None and e.profile.static.inside_unit_energies
+        return [ln for ln in e.lines if not (inside and ln.group == "snn")] + ([e.static] if e.static else [])
+    raise KeyError(f"unknown claim sum {what!r}")
 
 
-def _reason(e: Energy, group: str, scope_div: float) -> str:
-    lines = [l for l in e.lines if group == "total" or l.group == group]
-    tot = sum(l.energy_j for l in lines)
+def claim_sum(e: Energy, what: str) -> tuple[float, float, float]:
+    """(typical, low, high) J of :func:`claim_lines` (each at its unit energy's typical / low / high)."""
+    ls = claim_lines(e, what)
+    return (sum(ln.energy_j for ln in ls), sum(ln.energy_low_j for ln in ls), sum(ln.energy_high_j for ln in ls))
+
+
+#: The parts of a claim's composition, in the system's order (stages, then the chip's static power).
+PARTS = ("ingestion", "Andpool switching", "Andpool leakage", "SNN", "I/O", "chip static")
+
+
+def _part(ln) -> str:
+    """The part of the system (:data:`PARTS`) a priced line belongs to (for a claim's composition)."""
+    if ln.group == "andpool":
+        return "Andpool leakage" if ln.counter.endswith("_seconds") else "Andpool switching"
+    return {"snn": "SNN", "io": "I/O", "static": "chip static"}.get(ln.group, ln.group)
+
+
+def _reason(lines: list, div: float) -> str:
+    """The largest of a claim's ``lines``, as a share of their sum (per ``div``: movement or application)."""
+    tot = sum(ln.energy_j for ln in lines)
     if tot <= 0:
-        return "no energy in this group"
-    top = max(lines, key=lambda l: l.energy_j)
-    return (f"largest part: {top.name} {top.energy_j / tot:.0%} ({top.count / scope_div:.3g} {top.counter} "
-            f"x {_fmt_j(top.unit_j)} each)")
+        return "no energy in what this claim sums"
+    top = max(lines, key=lambda ln: ln.energy_j)
+    each = f"{top.unit_j:.3g} W" if top.group == "static" else _fmt_j(top.unit_j)
+    return (f"largest part: {top.name} {top.energy_j / tot:.0%} ({top.count / div:.3g} {top.counter} "
+            f"x {each} each)")
 
 
-def _profile_note(e: Energy, claim_group: str, scope: str) -> str:
+def _composition(e: Energy, what: str, lines: list, div: float) -> str:
+    """What a claim's value is made of, part by part (its own lines: the parts add up to its value)."""
+    parts: dict = {}
+    for ln in sorted(lines, key=lambda ln: PARTS.index(_part(ln)) if _part(ln) in PARTS else len(PARTS)):
+        parts[_part(ln)] = parts.get(_part(ln), 0.0) + ln.energy_j / div
+    lg = e.profile.andpool_logic
+    by = f" (priced by {lg.profile})" if lg is not None and lg.profile != e.profile.name else ""
+    words = " + ".join(f"{k} {_fmt_j(v)}" + (by if k.startswith("Andpool") else "") for k, v in parts.items())
+    ids = {id(ln) for ln in lines}
+    left = [ln for ln in e.lines if ln.group == "andpool" and id(ln) not in ids]
+    if left and any(ln.group == "andpool" for ln in lines):
+        words += (f"; not in it: the Andpool's leakage, {_fmt_j(sum(ln.energy_j for ln in left) / div)} (the paper's "
+                  "'Boolean computing' is switching)")
+    return f"composition: {words}"
+
+
+def _profile_note(e: Energy, what: str, lines: list, div: float) -> str:
     p = e.profile.name
     c = e.counters
     spm = c.total("input_spikes") / c.movements if c.movements else float("nan")
     fpm = c.n_frames / c.movements if c.movements else float("nan")
     if p == "paper-unit-prices":
-        if claim_group == "snn":
+        if what == "snn":
             return (f"reproduces the paper's arithmetic ({spm:.3g} input spikes x 1.7 nJ), but no Loihi figure is "
                     "1.7 nJ per spike: Davies et al. 2018 Table 2 gives 1.7 pJ for a within-tile spike")
-        if claim_group in ("total", "total+static"):
+        if what != "andpool_switching":
             return (f"{c.total('andpool_applications') / c.movements:.3g} Andpool applications per movement "
-                    f"(this run: one per 40 ms frame, {fpm:.3g} frames per movement; the paper's arithmetic: one)")
+                    f"(this run: one per {c.dt * 1e3:g} ms frame, {fpm:.3g} frames per movement; the paper's "
+                    f"arithmetic: one); {_composition(e, what, lines, div)}")
         return "the paper's literal figure"
-    if claim_group == "snn" and e.lines:
-        nu = sum(l.energy_j for l in e.lines if l.counter.startswith("neuron_updates"))
-        sp = sum(l.energy_j for l in e.lines if l.group == "snn" and not l.counter.startswith("neuron_updates"))
+    if what == "snn" and e.lines:
+        nu = sum(l.energy_j for l in lines if l.counter.startswith("neuron_updates"))
+        sp = sum(l.energy_j for l in lines if not l.counter.startswith("neuron_updates"))
         if nu > sp:
             return (f"neuron updates every step ({c.n_neurons} neurons x {fpm:.3g} frames per movement) outweigh the "
                     f"{spm:.3g} input spikes per movement ({_fmt_j(nu / c.movements)} vs {_fmt_j(sp / c.movements)})")
         return f"{spm:.3g} input spikes per movement; per-spike costs dominate"
-    if claim_group == "andpool" and e.profile.andpool_logic is not None:
+    if what == "andpool_switching" and e.profile.andpool_logic is not None:
         return ("14 nm logic switches only where pixels are lit: femtojoules per node, so picojoules per frame; "
                 "the paper's 2-3 nJ needs every one of 3600x100x6 transistors to switch at ~1 fJ")
-    if claim_group == "total+static":
-        return "static power over the movement's duration dominates every dynamic term"
-    if claim_group == "total" and c.movements:
-        ap = f"Andpool {_fmt_j(e.andpool[0] / c.movements)}"
-        if e.profile.andpool_logic is not None and e.profile.andpool_logic.profile != p:
-            ap += f" (priced by {e.profile.andpool_logic.profile})"
-        return (f"composition: SNN {_fmt_j(e.snn[0] / c.movements)} + {ap}, against the paper's "
-                "≈5 nJ of input spikes + 2-3 nJ of Andpool")
+    if what.startswith("stages+static") and lines and max(lines, key=lambda ln: ln.energy_j).group == "static":
+        return "static power over the movement's duration outweighs every dynamic term"
+    if what.startswith("stages") or what == "snn+andpool_switching":
+        return f"{_composition(e, what, lines, div)}, against the paper's ≈5 nJ of input spikes + 2-3 nJ of Andpool"
     return ""
 
 
@@ -155,18 +196,18 @@ def judge_claims(run_dir, profiles=SNN_PROFILES + ("cmos14nm",), *, counters: Co
                 e, bands = priced(("bands", st, power),
                                   lambda: scenario_energy(c, prof, scen, include_static=st, power=power))
                 inside = what.startswith("stages+static") and prof.static.inside_unit_energies
+                lines = claim_lines(e, what)            # what the value sums: its words are made of these too
+                v = sum(ln.energy_j for ln in lines)
                 if inside:
                     # the all-in per-event figure holds static power at a busy benchmark's activity only: for
                     # this network the chip's power over the time replaces the SNN's events
-                    from neuromap.energy.account import static_line
-
-                    ln = static_line(c, prof, power)
-                    v, vl, vh = (t - sn + x for t, sn, x in zip(bands["total"], bands["snn"],
+                    ln = e.static
+                    _, vl, vh = (t - sn + x for t, sn, x in zip(bands["total"], bands["snn"],
                                                                 (ln.energy_j, ln.energy_low_j, ln.energy_high_j)))
                 elif what.startswith("stages"):
-                    v, vl, vh = bands["total"]
+                    _, vl, vh = bands["total"]
                 else:
-                    v, vl, vh = claim_sum(e, what)
+                    _, vl, vh = claim_sum(e, what)
                     _, vl2, _ = claim_sum(priced(("end", "low", power), scenario_energy_low, c, prof, scen, "low", power), what)
                     _, _, vh2 = claim_sum(priced(("end", "high", power), scenario_energy_low, c, prof, scen, "high", power),
                                           what)
@@ -183,9 +224,8 @@ def judge_claims(run_dir, profiles=SNN_PROFILES + ("cmos14nm",), *, counters: Co
                     verdict = f"does not hold (typical {words}; the band's low end {vl / hi:.3g}x above)"
                 else:
                     verdict = "holds" if lo_ <= v <= hi_ else f"holds within the band only (typical {words})"
-                group = {"snn": "snn", "andpool_switching": "andpool"}.get(what, "total")
-                note = _profile_note(e, group if not what.startswith("stages+static") else "total+static", scope)
-                reason = "; ".join(x for x in (_reason(e, group, div), note) if x)
+                note = _profile_note(e, what, lines, div)
+                reason = "; ".join(x for x in (_reason(lines, div), note) if x)
                 if inside:
                     reason = (f"chip power {prof.static.power.typical:g} W over the movement replaces the SNN's all-in "
                               f"events (their 26 pJ holds static power at a busy benchmark's activity); " + reason)

@@ -8,7 +8,7 @@ them (through :func:`neuromap.rundir.read_run_dir`, which owns the schema) into 
 by :func:`count`, which also counts a run held in memory (the population benchmark); nothing here depends on a hardware profile (the profile's mapping and
 logic parameters turn these into priced quantities in :mod:`neuromap.energy.account`).
 
-Activity model (per 40 ms frame k; N inputs, n neurons, B Andpool blocks of b x b pixels):
+Activity model (per frame k of dt, 40 ms by default; N inputs, n neurons, B Andpool blocks of b x b pixels):
 
 * ``frames``              = 1
 * ``andpool_applications`` = 1 (the Andpool runs on every frame; the paper's arithmetic runs it once per
@@ -26,8 +26,10 @@ Activity model (per 40 ms frame k; N inputs, n neurons, B Andpool blocks of b x 
 * ``synaptic_ops``        = :math:`n\,L_{10}[k]` (dense fan-out: every input reaches all n neurons,
   zero weights included, as a dense synapse memory processes them)
 * ``synaptic_ops_nonzero`` = :math:`\sum_i s_i[k]\,|\{j: m_{ji} > 0\}|`: only the synapses with a
-  non-zero (quantized) weight, what a binary crossbar (TrueNorth) turns into events; = ``synaptic_ops``
-  when the run's model is not found
+  non-zero (quantized) weight, what a binary crossbar (TrueNorth) turns into events; when the model
+  is found but Loihi 1 cannot hold it (no quantized weights), its float weights' non-zero synapses
+  (``weights.npz``: the only weights there are; a weight below half a mantissa step would count here
+  and not on the chip); = ``synaptic_ops`` when the run's model is not found
 * ``neuron_updates_active`` = :math:`\sum_j [L_{10}[k] > 0 \lor v_j[k-1] \ne 0]` with v the Loihi
   fixed-point state of the run's model (:mod:`neuromap.energy.activity`; SANA-FE's rule, measured);
   when the run's model is not found, :math:`\sum_j [L_{10}[k] > 0 \lor \mathrm{spike}_j[k]]` (an
@@ -163,7 +165,7 @@ def collect(run_dir: str | Path) -> Counters:
 
     tile = (lambda a: np.tile(a, loops))
     i0, i10, ev = (tile(r.activity[k]) for k in ("i0_lit_per_frame", "i10_lit_per_frame", "events_per_frame"))
-    inp = chip_v = mant = None
+    inp = chip_v = mant = nonzero = None
     active_rule = ""
     if r.phase == "test" and r.input_spikes_file is not None and r.network_activity is None:
         from neuromap.energy.activity import fixed_point_run, model_of
@@ -175,21 +177,50 @@ def collect(run_dir: str | Path) -> Counters:
             cfg, w, mdir = model_of(r.path)
             if w.shape != (n_neurons, r.n_inputs):
                 raise UserError(f"model {mdir} has weights {w.shape}, the run ({n_neurons}, {r.n_inputs})")
-            fx = fixed_point_run(inp, cfg, w, mdir)
         except UserError as exc:
             active_rule = f"; {exc}"
         else:
-            chip_v, mant = fx.v, fx.mantissas
-            active_rule = (f"Loihi fixed-point state of model {mdir}: input in the step, v != 0 "
-                           "entering it, or a spike (neuromap.energy.activity)")
-            meta["fixed_point"] = fx
+            _model_meta(meta, cfg, w, mdir)
+            try:
+                fx = fixed_point_run(inp, cfg, w, mdir)
+            except UserError as exc:   # no Loihi mapping: the float weights say which synapses are non-zero
+                active_rule = f"; {exc}"
+                nonzero, meta["float_weights"] = w != 0, w
+            else:
+                chip_v, mant = fx.v, fx.mantissas
+                active_rule = (f"Loihi fixed-point state of model {mdir}: input in the step, v != 0 "
+                               "entering it, or a spike (neuromap.energy.activity)")
+                meta["fixed_point"] = fx
+    elif r.phase == "train" and r.network_activity is None:   # a model directory: its own model
+        from neuromap.errors import UserError
+        from neuromap.rundir import load_trained
+
+        try:
+            cfg, w = load_trained(r.path)
+        except UserError:
+            pass
+        else:
+            _model_meta(meta, cfg, w, str(r.path))
     c = count(i0_lit=i0, i10_lit=i10, events=ev, spikes=spikes, n_inputs=r.n_inputs, and_block=r.and_block,
               roi=r.roi, dt=r.dt, phase=r.phase, loops=loops, movements=r.movements, gait=r.gait, run_dir=r.path,
-              inputs=inp, chip_v=chip_v, mantissas=mant, active_rule=active_rule, meta=meta,
-              weight_updates=r.weight_updates, synapse_updates=r.synapse_updates, and_threshold=r.block_threshold)
+              inputs=inp, chip_v=chip_v, mantissas=mant, nonzero_weights=nonzero, active_rule=active_rule,
+              meta=meta, weight_updates=r.weight_updates, synapse_updates=r.synapse_updates,
+              and_threshold=r.block_threshold)
     if r.network_activity is not None:  # a network imported from NIR: its own per-frame work
         _network_counts(c, r)
     return c
+
+
+def _model_meta(meta: dict, cfg, w, mdir: str) -> None:
+    """Record the run's model in ``meta``: ``model_dir`` and ``loihi1_cannot_hold``
+    (:func:`neuromap.energy.activity.loihi1_problems`: what of it Loihi 1 cannot hold; the energy's
+    mapping then says it does not fit, :mod:`neuromap.energy.derived`). A test run whose model has
+    no Loihi mapping also keeps its ``float_weights`` (n, N), the weights its synaptic ops and
+    connection sparsity are counted on (:mod:`neuromap.energy.metrics`)."""
+    from neuromap.energy.activity import loihi1_problems
+
+    meta["model_dir"] = str(mdir)
+    meta["loihi1_cannot_hold"] = loihi1_problems(cfg, w)
 
 
 def _network_counts(c: Counters, r) -> None:
@@ -226,7 +257,8 @@ def _network_counts(c: Counters, r) -> None:
 
 def count(*, i0_lit, i10_lit, events, spikes, n_inputs: int, and_block: int, roi, dt: float, phase: str = "test",
           loops: int = 1, movements: int | None = None, gait: str | None = None, run_dir="", inputs=None,
-          chip_v=None, mantissas=None, active_rule: str = "", meta: dict | None = None, weight_updates: int = 0,
+          chip_v=None, mantissas=None, nonzero_weights=None, active_rule: str = "", meta: dict | None = None,
+          weight_updates: int = 0,
           synapse_updates: int = 0, and_threshold: int | None = None) -> Counters:
     """The counters of the module docstring from one phase's per-frame activity (arrays of T frames).
 
@@ -236,8 +268,9 @@ def count(*, i0_lit, i10_lit, events, spikes, n_inputs: int, and_block: int, roi
     Given ``inputs`` (T, N) bool input spikes and ``chip_v`` (T, n) the Loihi integer v after each
     step, ``neuron_updates_active`` follows SANA-FE's rule (:func:`neuromap.energy.activity.active_updates`;
     ``active_rule`` says where ``chip_v`` came from); given ``inputs`` and ``mantissas`` (n, N),
-    ``synaptic_ops_nonzero`` counts the non-zero ones. Without them, the fallbacks of the module docstring
-    (noted in ``meta``). :func:`collect` reads a run directory into this; the population benchmark
+    ``synaptic_ops_nonzero`` counts the non-zero ones (without mantissas, the True synapses of
+    ``nonzero_weights`` (n, N) bool: the float weights' non-zero ones). Without them, the fallbacks
+    of the module docstring (noted in ``meta``). :func:`collect` reads a run directory into this; the population benchmark
     (:mod:`neuromap.workflows.population_energy`) counts its runs in memory."""
     spikes = np.asarray(spikes, dtype=bool)
     n_frames, n_neurons = spikes.shape
@@ -252,9 +285,12 @@ def count(*, i0_lit, i10_lit, events, spikes, n_inputs: int, and_block: int, roi
     else:
         active = np.where(i10 > 0, n_neurons, n_out).astype(np.int64)
         meta["active_updates"] = "input or spike in the step (no Loihi state: the run's model was not used)" + active_rule
-    if inputs is not None and mantissas is not None:
+    held = (np.asarray(mantissas) > 0) if mantissas is not None else nonzero_weights
+    if inputs is not None and held is not None:
         nonzero = (np.asarray(inputs).reshape(n_frames, -1).astype(np.int64)
-                   @ (np.asarray(mantissas) > 0).sum(axis=0).astype(np.int64)).astype(np.int64)
+                   @ np.asarray(held, dtype=bool).sum(axis=0).astype(np.int64)).astype(np.int64)
+        if mantissas is None:
+            meta["synaptic_ops_nonzero"] = "the float weights' non-zero synapses (no Loihi mapping to quantize them)"
     else:
         nonzero = n_neurons * i10
         meta["synaptic_ops_nonzero"] = "weights unknown: every synapse counted"

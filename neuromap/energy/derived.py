@@ -20,7 +20,14 @@ absent: unlimited):
 
 A profile without capacities keeps its documented ``cores`` / ``snn_cores`` (those of the default
 network), and :class:`ChipMapping` says that they are not derived. Tile hops per input spike are the
-profile's placement assumption (``hops_ew``, ``hops_ns``, or ``--hops-ew`` / ``--hops-ns``)."""
+profile's placement assumption (``hops_ew``, ``hops_ns``, or ``--hops-ew`` / ``--hops-ns``).
+
+Fitting the chip is more than its cores: a profile whose capacities are Loihi 1's
+(:func:`loihi1_chip`) maps onto a Loihi 1 chip, which cannot hold a model ``lava-fixed`` refuses
+(its refractory clamp beyond the chip's, a decay beyond 12 bits: the run's model's
+``meta['loihi1_cannot_hold']``, :func:`neuromap.energy.activity.loihi1_problems`, one definition
+with the refusal); such a run does not fit however few cores it takes, and the mapping says which
+limit fails (:meth:`ChipMapping.fit_text`)."""
 from __future__ import annotations
 
 import math
@@ -48,16 +55,49 @@ class ChipMapping:
     cores_per_chip: int | None
     derived: bool           # from the run's sizes and the profile's capacities (False: the profile's count)
     how: str                # the derivation, in words
+    cannot_hold: tuple = () # what of the run's model the chip cannot hold, one phrase each (module docstring)
 
     @property
     def fits(self) -> bool | None:
+        """The network on one chip: its cores within the chip's and nothing the chip cannot hold
+        (None: the chip's size is unknown and no limit is known to fail)."""
+        if self.cannot_hold:
+            return False
         return None if self.cores_per_chip is None else self.cores <= self.cores_per_chip
+
+    def fit_text(self) -> str:
+        """Whether it fits, in words, with the limit that fails."""
+        per = "chip size unknown" if self.cores_per_chip is None else f"{self.cores_per_chip} per chip"
+        if self.cannot_hold:
+            cores = ("" if self.cores_per_chip is None or self.cores > self.cores_per_chip
+                     else f"; its {self.cores} core(s) alone would fit, {per}")
+            return f"does NOT fit: {'; '.join(self.cannot_hold)}{cores}"
+        return {None: "chip size unknown", True: f"fits ({per})", False: f"does NOT fit ({per})"}[self.fits]
 
     def to_dict(self) -> dict:
         return {"cores": self.cores, "snn_cores": self.snn_cores, "input_fanout": self.input_fanout,
                 "input_parts": self.input_parts, "merge_cores": self.merge_cores, "andpool_cores": self.andpool_cores,
                 "hops_ew": self.hops_ew, "hops_ns": self.hops_ns, "cores_per_chip": self.cores_per_chip,
-                "fits": self.fits, "derived": self.derived, "derivation": self.how}
+                "fits": self.fits, "cannot_hold": list(self.cannot_hold), "fit": self.fit_text(),
+                "derived": self.derived, "derivation": self.how}
+
+
+def loihi1_chip(profile: Profile) -> bool:
+    """Whether ``profile`` maps onto a Loihi 1 chip: its per-core and per-chip capacities are Loihi 1's
+    (:data:`neuromap.loihi.mapping.LOIHI1`, which the shipped loihi1 profiles cite), so Loihi 1's
+    limits on the model apply too."""
+    from neuromap.loihi.mapping import LOIHI1
+
+    m = profile.mapping
+    return (m.axons_per_core, m.neurons_per_core, m.cores_per_chip) == (
+        LOIHI1["fan_in_axons_per_core"], LOIHI1["compartments_per_core"], LOIHI1["cores_per_chip"])
+
+
+def _cannot_hold(c: Counters, profile: Profile) -> tuple:
+    """What of ``c``'s model ``profile``'s chip cannot hold (module docstring; () when unknown)."""
+    if not loihi1_chip(profile):
+        return ()
+    return tuple(f"Loihi 1 cannot hold this run's model ({p})" for p in c.meta.get("loihi1_cannot_hold", ()))
 
 
 def _cores(items: int, per_core) -> int:
@@ -69,10 +109,11 @@ def network_mapping(c: Counters, profile: Profile) -> ChipMapping:
     """The cores this run's network takes on ``profile``'s chip (module docstring)."""
     m = profile.mapping
     hops = (m.hops_ew, m.hops_ns, m.cores_per_chip)
+    limits = _cannot_hold(c, profile)
     if m.axons_per_core is None and m.neurons_per_core is None:
         return ChipMapping(m.cores, m.snn_cores, m.snn_cores, 1, 0, 0, *hops, False,
                            f"the profile's count for the default network, not derived from this run's sizes (the "
-                           f"profile gives no per-core capacity): {m.cores_source or 'not stated'}")
+                           f"profile gives no per-core capacity): {m.cores_source or 'not stated'}", limits)
     A, K = m.axons_per_core, m.neurons_per_core
     cap = " and ".join(f"{x} {w}" for x, w in ((A, "input axons"), (K, "neurons")) if x is not None) + " per core"
     n, N = c.n_neurons, c.n_inputs
@@ -102,7 +143,7 @@ def network_mapping(c: Counters, profile: Profile) -> ChipMapping:
     total = ap + snn + merge
     how = (f"derived from this run's sizes with {cap}: {how}; {total} in all "
            f"(the profile's {m.cores} is the default network's: {m.cores_source or 'not stated'})")
-    return ChipMapping(total, snn, per, P, merge, ap, *hops, True, how)
+    return ChipMapping(total, snn, per, P, merge, ap, *hops, True, how, limits)
 
 
 def derived_counts(c: Counters, profile: Profile, power: str = "always-on") -> dict:

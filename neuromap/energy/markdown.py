@@ -59,9 +59,7 @@ def energy_markdown(energies: dict, sanafe=None, *, scenario: str = "this-run", 
                        f"{_fmt_j(l.energy_low_j)}–{_fmt_j(l.energy_high_j)} | {l.source} |")
         out += [""] + [f"- {n}" for n in e.notes] + [""]
     m, cm = p.mapping, first.mapping
-    fits = {None: "chip size unknown", True: f"fits ({cm.cores_per_chip} per chip)",
-            False: f"does NOT fit ({cm.cores_per_chip} per chip)"}
-    out += ["## Mapping", "", f"The network takes {cm.cores} core(s): {fits[cm.fits]} ({cm.how}). "
+    out += ["## Mapping", "", f"The network takes {cm.cores} core(s): {cm.fit_text()} ({cm.how}). "
             f"Each input spike reaches {cm.input_fanout} core(s) and crosses {cm.hops_ew} east-west and "
             f"{cm.hops_ns} north-south tile hops to each ({m.source})"
             + (f"; the chip's own timestep is {m.timestep_s * 1e3:g} ms" if m.timestep_s else "") + ".", ""]

@@ -3,16 +3,18 @@ r"""NeuroBench metrics of a run, and latency / energy-delay product from the pro
 Definitions follow NeuroBench (Yik et al., "NeuroBench: A Framework for Benchmarking Neuromorphic
 Computing Algorithms and Systems", arXiv:2304.04640, 2023; published as "The neurobench framework
 for benchmarking neuromorphic computing algorithms and systems", Nature Communications 16, 2025),
-its algorithm-track complexity metrics, with one inference = one 40 ms frame (one SNN step) and
-also per leg movement:
+its algorithm-track complexity metrics, with one inference = one frame of the run's dt (one SNN
+step; 40 ms in the paper) and also per leg movement:
 
 * **footprint** (bytes): parameters and state buffers as deployed: the synapses held (n x N weights
   for the paper's network; for an imported one, every entry of its dense projections and the non-zero
   weights of its sparse ones, :class:`neuromap.energy.network.NetworkShape`, without sparse index
   storage) at 8-bit mantissas on Loihi, float32 / float64 in software, + all n neurons' state (u, v;
   24-bit on Loihi);
-* **connection sparsity**: zero weights / all weights held (of the quantized weights when the run's
-  model is found);
+* **connection sparsity**: zero weights / all weights held: of the quantized weights when the run's
+  model is found and Loihi 1 holds it, of its float weights (``weights.npz``) when the model is found
+  but its Loihi mapping cannot be built (the effective synaptic ops below count the same non-zero
+  weights, :mod:`neuromap.energy.counters`), from the counted synaptic ops only when no model is found;
 * **activation sparsity** (NeuroBench's ``ActivationSparsity``): the fraction of zero activations,
   1 - (non-zero activations / all activations), where the activations are the outputs of every
   neuron of the network (all n, hidden populations included; non-spiking readouts count as silent)
@@ -44,6 +46,11 @@ def neurobench_metrics(c: Counters) -> dict:
     elif net is not None:
         zero_w = net.synapses_zero / net.synapses if net.synapses else float("nan")
         wsrc = f"Loihi weight mantissas of the synapses held by the network model {net.model_dir}"
+    elif c.meta.get("float_weights") is not None:
+        w = np.asarray(c.meta["float_weights"])
+        zero_w = float((w == 0).sum()) / w.size if w.size else float("nan")
+        wsrc = (f"float weights of {c.meta.get('model_dir', 'the run model')} (weights.npz): the model's Loihi "
+                "mapping could not be built, so there are no quantized weights")
     else:
         nz = c.total("synaptic_ops_nonzero")
         zero_w = 1.0 - nz / c.total("synaptic_ops") if c.total("synaptic_ops") else float("nan")
@@ -51,7 +58,7 @@ def neurobench_metrics(c: Counters) -> dict:
     S = c.total("output_spikes")
     M = c.movements
     out = {
-        "inference": "one 40 ms frame (one SNN step)",
+        "inference": f"one {c.dt * 1e3:g} ms frame (one SNN step)",
         "footprint_bytes_loihi": syn * 1 + n * 2 * 3 if syn is not None else None,
         "footprint_bytes_float32": syn * 4 + n * 2 * 4 if syn is not None else None,
         "connection_sparsity": zero_w,

@@ -1,10 +1,15 @@
 """Watch the student imitate: an animation of one run directory (``neuromap animate``).
 
-Frame k (one per 40 ms SNN step, ``t = k * dt``) shows side by side:
+Frame k (one per SNN step of the run's dt, ``t = k * dt``) shows side by side:
 
 1. the expert's event frame k inside the region of interest (polarities merged; OR-pooled for
-   display, 600x600 -> 120x120: ``roi_frames.npz``),
-2. the I10 image (60x60, the SNN's input spikes of step k, from ``input_spikes.npz``),
+   display, :func:`neuromap.preprocess.preview_pool`: the default 600x600 -> 120x120;
+   ``roi_frames.npz``),
+2. the I10 image (the SNN's input spikes of step k, from ``input_spikes.npz``: the ROI after the
+   run's b x b Andpool, 60x60 for the default 10x10),
+
+The panels' titles give the run's own frame length and Andpool block (``summary.json`` ``dt`` and
+``and_block``: :func:`panel_titles`), not the default model's.
 3. the six neurons' membrane potentials up to t (``traces.npz``, each scaled so rest is 0 and
    threshold 1, stacked one above the other) with their output spikes (``spikes.csv``) as dots,
 4. the student hexapod from above at t (``student.csv``): body, and each leg drawn at its hip
@@ -47,6 +52,7 @@ class RunData:
     v_rest: float
     v_thresh: float
     title: str
+    and_block: int           # b of the run's b x b Andpool (summary.json)
 
 
 def load_run(run_dir) -> RunData:
@@ -77,7 +83,7 @@ def load_run(run_dir) -> RunData:
         raise UserError(f"{d}: input_spikes.npz ({flat.shape}) and traces.npz ({v.shape}) do not match")
     spikes = np.zeros((T, 6), bool)
     ok = (sp["step"] >= 0) & (sp["step"] < T) & sp["neuron"].between(1, 6)
-    spikes[sp["step"][ok].to_numpy(), sp["neuron"][ok].to_numpy() - 1] = True
+    spikes[sp["step"][ok].to_numpy(np.int64), sp["neuron"][ok].to_numpy(np.int64) - 1] = True   # (none: empty)
     hips = [f"hip_{k}" for k in range(1, 7)]
     lifts = [f"lift_{k}" for k in range(1, 7)]
     if not set(["time_s", *hips, *lifts]) <= set(st.columns):
@@ -91,12 +97,22 @@ def load_run(run_dir) -> RunData:
         v_rest, v_thresh = cfg.v_rest, cfg.v_thresh
     roi_frames = _roi_frames(d, s, T)
     title = f"{s.get('gait_name') or Path(s.get('recording', d)).stem} [{s.get('backend', '?')}]"
+    try:   # the run's Andpool block; a directory without it: the ROI's width over I10's
+        and_block = int(s["and_block"]) if "and_block" in s else int(s["roi"][2]) // side
+    except (KeyError, IndexError, TypeError, ValueError):
+        raise UserError(f"{d / 'summary.json'}: needs the run's Andpool block 'and_block' or its 'roi'") from None
     return RunData(dt, flat.reshape(T, side, side), v, spikes, st["time_s"].to_numpy(), st[hips].to_numpy(),
-                   st[lifts].to_numpy(), roi_frames, v_rest, v_thresh, title)
+                   st[lifts].to_numpy(), roi_frames, v_rest, v_thresh, title, and_block)
+
+
+def panel_titles(run: RunData) -> tuple[str, str]:
+    """Titles of the event-frame and I10 panels, with the run's frame length and Andpool block."""
+    b, (h, w) = run.and_block, run.i10.shape[1:]
+    return (f"expert: events in ROI ({run.dt * 1e3:g} ms)", f"I10 ({b}x{b} Andpool -> {w}x{h}, SNN input)")
 
 
 def roi_preview(recording, roi, dt: float, n: int, pool: int) -> np.ndarray:
-    """(n, h/pool, w/pool) bool: the 40 ms event frames of ``recording`` inside ``roi`` (x, y, w, h),
+    """(n, h/pool, w/pool) bool: the ``dt`` s event frames of ``recording`` inside ``roi`` (x, y, w, h),
     OR-pooled by ``pool`` (streamed; memory bounded by one block of frames)."""
     from neuromap.events.io import open_stream
     from neuromap.frames.binning import FrameStream
@@ -181,9 +197,10 @@ def render(run: RunData, out, *, start_s: float = 0.0, duration_s: float | None 
                           top=0.84)
     ax_ev, ax_i10, ax_v, ax_bot = (fig.add_subplot(gs[0, i]) for i in range(4))
     im_ev = ax_ev.imshow(run.roi_frames[k0], cmap="gray_r", vmin=0, vmax=1, interpolation="nearest")
-    ax_ev.set_title("expert: events in ROI (40 ms)", fontsize=8)
+    t_ev, t_i10 = panel_titles(run)
+    ax_ev.set_title(t_ev, fontsize=8)
     im_i10 = ax_i10.imshow(run.i10[k0], cmap="Reds", vmin=0, vmax=1, interpolation="nearest")
-    ax_i10.set_title("I10 (10x10 Andpool, SNN input)", fontsize=8)
+    ax_i10.set_title(t_i10, fontsize=8)
     for ax in (ax_ev, ax_i10):
         ax.set_xticks([])
         ax.set_yticks([])

@@ -27,7 +27,8 @@ def _gait_row(cond_name, gait, be, run_dir) -> dict:
 
 
 def recording_stats(rec_path: Path, cfg, roi) -> dict:
-    """Events per second and lit 10x10 blocks per frame while a leg moves / while nothing moves."""
+    """Events per second and lit Andpool blocks (``cfg.and_block`` square) per frame while a leg moves /
+    while nothing moves."""
     from neuromap.preprocess import preprocess_path
     from neuromap.events.truth import load_truth
 
@@ -83,9 +84,13 @@ def build_report(out_dir, conditions, results, validate_dirs, energy_dirs, *, el
                    for c in conditions}
     gait = _gait_table(conditions, results)
     training = _training_table(conditions, results)
+    s0 = train_stats[conditions[0].name]
+    b, ms = cfg.and_block, f"{cfg.dt * 1e3:g} ms"     # the default condition's frames, not the paper's
+    side = "x".join(str(x) for x in s0["pre"].i10.shape[:0:-1])
+    crop = f"{int(s0['pre'].roi[2])}x{int(s0['pre'].roi[3])}"
 
     rep.text(f"""What this is: the system of Ting, Fang, Lele & Raychowdhury (an "expert" hexapod filmed by a DVS
-camera; 40 ms binary event frames; a 10x10 Andpool to a 60x60 image; six conductance LIF neurons, one per
+camera; {ms} binary event frames; a {b}x{b} Andpool to a {side} image; six conductance LIF neurons, one per
 leg; a Gaussian leg classifier labels the moving leg during training; a "student" runs one CPG cycle of leg k
 per spike of neuron k), run end to end on neuromap's synthetic recordings. Every number below was measured
 by this run (`neuromap demo`, {elapsed_s:.0f} s on {platform.machine()} with {_ncpu()} cores{_workers(workers)}); the tables are
@@ -107,20 +112,20 @@ also in `tables/*.csv`.""")
     rep.table("recording_statistics", pd.DataFrame(st_rows),
               f"training recordings: DVS events per second, and lit {cfg.and_block}x{cfg.and_block} Andpool blocks "
               f"(I10 pixels: at least {cfg.and_threshold} of a block's {cfg.and_block ** 2} pixels, and_fraction "
-              f"{cfg.and_fraction:g}) per 40 ms frame")
-    s0 = train_stats[conditions[0].name]
+              f"{cfg.and_fraction:g}) per {ms} frame")
     try:
         from neuromap.events.synth.preview import plot_preview
         from neuromap.events.io import read_recording
 
         plot_preview(read_recording(default["paths"]["train"]), s0["truth"], rep.figure_path("preview"),
                      fraction=cfg.and_fraction)
-        rep.figure("preview", "a few 40 ms event frames of the training recording (ON/OFF) and after the 10x10 Andpool, "
-                              "and events per frame with the leg movements shaded")
+        rep.figure("preview", f"a few {ms} event frames of the training recording (ON/OFF) and after the {b}x{b} "
+                              "Andpool, and events per frame with the leg movements shaded")
     except ImportError:
         pass
     figures.lit_pixels(s0["pre"], rep.figure_path("fig5_lit_pixels"), s0["truth"].movements)
-    rep.figure("fig5_lit_pixels", "paper Fig. 5: lit pixels per frame, I0 (600x600 crop) vs I10 (after the 10x10 Andpool)")
+    rep.figure("fig5_lit_pixels", f"paper Fig. 5: lit pixels per frame, I0 ({crop} crop) vs I10 (after the {b}x{b} "
+                                  f"Andpool, {side})")
 
     # ---- training -----------------------------------------------------------------------
     rep.heading("Training (paper Algorithms 1 and 2)")

@@ -105,7 +105,10 @@ def plot_andpool_range(run_dir=None, path=None, *, counters: Counters | None = N
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
-    df = andpool_range_table(run_dir, counters=counters)
+    from neuromap.energy.counters import collect
+
+    c = counters if counters is not None else collect(run_dir) if run_dir is not None else None
+    df = andpool_range_table(counters=c)
     fig, ax = plt.subplots(figsize=(9, 0.7 * len(df) + 1.5))
     y = np.arange(len(df))
     t = df["energy_per_frame_j"].to_numpy(float)
@@ -120,7 +123,7 @@ def plot_andpool_range(run_dir=None, path=None, *, counters: Counters | None = N
     ax.set_xlim(right=ax.get_xlim()[1] * 8)
     ax.set_yticks(y, list(df["label"]), fontsize=8)
     ax.invert_yaxis()
-    ax.set_xlabel("Andpool energy per 40 ms frame (J)")
+    ax.set_xlabel("Andpool energy per " + (f"{c.dt * 1e3:g} ms frame" if c is not None else "frame") + " (J)")
     ax.legend(fontsize=8, loc="lower right")
     return _finish(fig, path)
 

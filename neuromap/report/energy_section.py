@@ -59,9 +59,9 @@ def add_energy_section(rep, run_dir, *, noise_runs=None, noise_levels=None, sana
     rep.text("""Energy of the test run under every hardware profile (`energy/*.toml`; every number carries its source,
 or is marked an estimate or derivation in the file). Each stage of the system is priced: **ingestion** (DVS events
 written into the I0 bitmap, its per-frame clear and its leakage), **Andpool** (switching and leakage of the 14 nm
-logic, or 90 Loihi cores of AND neurons), **SNN**, **I/O** (input spikes injected onto the chip, output spikes to the
-robot) and **static** chip power under three power scenarios (always on; only the used cores on; the chip gated off
-between frames). Two activity scenarios: *this-run* (the counters measured) and *paper-activity* (the paper's
+logic, or Loihi cores of AND neurons: profile loihi1-andpool-neurons, this run's count in the stage table), **SNN**,
+**I/O** (input spikes injected onto the chip, output spikes to the robot) and **static** chip power under three power
+scenarios (always on; only the used cores on; the chip gated off between frames). Two activity scenarios: *this-run* (the counters measured) and *paper-activity* (the paper's
 arithmetic: 1-3 input spikes and one Andpool application per leg movement). Bands are low-high of unit energies and,
 for paper-activity, of its 1-3 spikes.""")
     if "stages" in tables:

@@ -44,8 +44,17 @@ def gait_diagram(movements, student, duration_s, path, title=""):
     _save(fig, path)
 
 
+def pooling_words(pre) -> tuple[str, str]:
+    """(I0, I10) of the frames ``pre`` in words, with their own sizes and Andpool block: the paper's
+    600x600 crop and 10x10 Andpool to 60x60 for the default model, the run's for any other."""
+    h, w = pre.i10.shape[1:]
+    b = int(pre.roi[2]) // w
+    return f"I0 ({int(pre.roi[2])}x{int(pre.roi[3])} crop)", f"I10 ({b}x{b} Andpool -> {w}x{h})"
+
+
 def lit_pixels(pre, path, movements=None):
-    """Paper Fig. 5: lit pixels per frame of I0 (600x600) and I10 (60x60)."""
+    """Paper Fig. 5: lit pixels per frame of I0 (the ROI crop) and I10 (after the Andpool), with the
+    run's frame length and sizes (:func:`pooling_words`)."""
     t = np.arange(pre.n_frames) * pre.dt
     fig, axes = plt.subplots(2, 1, figsize=(10, 4.5), sharex=True)
     axes[0].plot(t, pre.i0_lit_per_frame, lw=0.7, color="0.3")
@@ -57,7 +66,8 @@ def lit_pixels(pre, path, movements=None):
         for ax in axes:
             for m in movements:
                 ax.axvspan(m["start_us"] / 1e6, m["end_us"] / 1e6, color=LEG_COLORS[m["leg"] - 1], alpha=0.12, lw=0)
-    axes[0].set_title("events per 40 ms frame: raw crop I0 vs 10x10 Andpool I10 (shaded: leg movements)", fontsize=9)
+    i0, i10 = pooling_words(pre)
+    axes[0].set_title(f"lit pixels per {pre.dt * 1e3:g} ms frame: {i0} vs {i10} (shaded: leg movements)", fontsize=9)
     _save(fig, path)
 
 
@@ -76,7 +86,7 @@ def leg_frames(pre, labels, path):
         ax.set_title(f"leg {leg}: {int(pre.i10[sel].sum())} lit", fontsize=8)
         ax.set_xticks([])
         ax.set_yticks([])
-    fig.suptitle("I10 (60x60) pixels of each leg, over the Orpooled body (grey)", fontsize=9)
+    fig.suptitle(f"{pooling_words(pre)[1]} pixels of each leg, over the Orpooled body (grey)", fontsize=9)
     _save(fig, path)
 
 

@@ -72,11 +72,14 @@ def add_lava_section(rep, lava: dict) -> None:
     """Add the section to ``rep`` (a :class:`neuromap.report.page.Report`)."""
     from neuromap.loihi.accuracy import TARGET_EXTRA, TARGET_WITHIN1, figure
 
+    run = _json(Path(lava["numpy_tripod"]) / "summary.json")   # the runs' own frame length, block and inputs
+    b = int(run["and_block"])
     rep.heading("Lava end to end: Andpool and learning inside the network, fixed point in every regime")
     rep.text("With `--backend lava|lava-fixed` one Lava network runs from the events to the spikes: the "
-             "source process frames the events (40 ms, ROI), the 10x10 Andpool runs as Lava processes (`--andpool "
-             "logic`, the default: one AND process; `--andpool neurons`: Lava `Sparse` + one `LIF` per block), then "
-             "the SNN. `--andpool host` pools with numpy instead. Tripod of the default condition:")
+             f"source process frames the events ({float(run['dt']) * 1e3:g} ms, ROI), the {b}x{b} Andpool runs as "
+             "Lava processes (`--andpool logic`, the default: one AND process; `--andpool neurons`: Lava `Sparse` + "
+             "one `LIF` per block), then the SNN. `--andpool host` pools with numpy instead. Tripod of the default "
+             "condition:")
     rep.table("lava_andpool", andpool_table(lava), "the tripod with the Andpool in Lava, both forms, against numpy")
     rep.text("Training inside Lava on the default training recording (one Lava network per pass: framing, Andpool, "
              "learning): `lava` runs Algorithm 1 as a plastic connection (`Alg1Dense`), `lava-fixed` on Lava's "
@@ -91,7 +94,8 @@ def add_lava_section(rep, lava: dict) -> None:
     st = t[t["case"].str.startswith("stress")].iloc[0]
     rep.text(f"Fixed point in every regime: the float model against its two fixed-point mappings on the same frames "
              f"and weights, {len(t)} regimes (input density x weight scale x refractory period, and the stress case: "
-             f"dense weights in [0, 5], 30 % of the 3600 inputs lit on the tripod's movement frames, 3-step "
+             f"dense weights in [0, 5], 30 % of the {int(run['n_inputs'])} inputs lit on the tripod's movement "
+             f"frames, 3-step "
              f"refractory period). Target for the Loihi 2 fixed-point conductance neuron: >= {100 * TARGET_WITHIN1:.0f} % "
              f"of float spikes within ±1 step and <= {100 * TARGET_EXTRA:.0f} % extra; met in {ok} of {len(t)} "
              f"regimes. Stress case: Loihi 2 conductance {100 * st['loihi2_cond_within1']:.1f} % within ±1, "
