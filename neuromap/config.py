@@ -43,9 +43,9 @@ from neuromap.toml_io import dumps_toml, load_toml
 N_LEGS = 6
 
 #: Relative tolerance of "a whole number" (of microseconds for dt, of steps for refractory): a value
-#: stored as float32 (NIR files: 0.04 s is 0.0399999991 s) still counts; neuromap.nir.nodes.REL_TOL.
+#: stored as float32 (NIR files: 0.04 s is 0.0399999991 s) still counts (NIR import uses it too).
 WHOLE_TOL = 1e-6
-#: Lava fixed point counts refractory steps in an int32 register (neuromap.nir.nodes.MAX_REFRACTORY_STEPS).
+#: Lava fixed point counts refractory steps in an int32 register (NIR import uses it too).
 MAX_REFRACTORY_STEPS = 2**31 - 1
 #: The name prefix neuromap.nir.model gives the model of an imported graph (its refractory is unused).
 IMPORTED_PREFIX = "nir:"

@@ -31,13 +31,13 @@ import math
 
 import numpy as np
 
+from neuromap.config import MAX_REFRACTORY_STEPS, whole_steps
+from neuromap.config import WHOLE_TOL as REL_TOL   # dt, tau, refractory as float32 values (the loader's rule)
 from neuromap.errors import UserError
 from neuromap.snn.graph import Population
 
 REFRACTORY_KEY = "neuromap_refractory_s"
 RESET_CURRENT_KEY = "neuromap_reset_current"   # the model's reset_conductance on a CubaLIF node
-MAX_REFRACTORY_STEPS = 2**31 - 1
-REL_TOL = 1e-6    # dt, tau and the refractory period as float32 values
 
 #: node type -> {NIR key: Population field}
 KEYS = {"CubaLIF": {"tau_syn": "tau_syn", "tau_mem": "tau_mem", "r": "r", "v_leak": "v_leak",
@@ -144,9 +144,9 @@ def refractory_steps(v, name, dt) -> int:
     if steps > MAX_REFRACTORY_STEPS:   # Lava fixed counts them in an int32 register (numpy: int64)
         raise UserError(f"node {name!r}: metadata {REFRACTORY_KEY} {ref:g} s is more than "
                         f"{MAX_REFRACTORY_STEPS} steps of {dt:g} s")
-    k = round(steps)
-    if abs(steps - k) > REL_TOL * max(1.0, k):
+    k = whole_steps(ref, dt)
+    if k is None:
         raise UserError(f"node {name!r}: metadata {REFRACTORY_KEY} {ref:g} s is not a whole number of steps of "
                         f"dt = {dt:g} s ({steps:.6g} steps); neuromap holds v for whole steps: give a multiple "
-                        f"of dt, e.g. {max(k, 1) * dt:g} s")
-    return int(k)
+                        f"of dt, e.g. {max(round(steps), 1) * dt:g} s")
+    return k
