@@ -17,9 +17,8 @@ whole-number rules below, defined here once:
   point's refractory register): a neuron is held at v_reset for whole steps, and 0.5 s at dt =
   0.04 s would silently be 12 steps (0.48 s), 0.02 s none. The rule NIR import applies to a graph's
   ``neuromap_refractory_s`` (:mod:`neuromap.nir.nodes`), with the same relative tolerance
-  :data:`WHOLE_TOL`; the refused value's message gives the two nearest whole-step values. A model
-  of an imported NIR graph (its name starts with ``nir:``, :mod:`neuromap.nir.model`) is exempt:
-  its network's refractory periods are its nodes', and its ``refractory`` key is not used.
+  :data:`WHOLE_TOL`; the refused value's message gives the two nearest whole-step values (the model
+  of an imported NIR graph carries its output population's period, :mod:`neuromap.nir.model`).
 
 A region of interest must be square (:func:`square_roi_problem`: ``n_inputs`` comes from its
 width), in a model file and on ``--roi`` (:func:`neuromap.frames.roi.roi_from_arg`). A model file
@@ -47,8 +46,6 @@ N_LEGS = 6
 WHOLE_TOL = 1e-6
 #: Lava fixed point counts refractory steps in an int32 register (NIR import uses it too).
 MAX_REFRACTORY_STEPS = 2**31 - 1
-#: The name prefix neuromap.nir.model gives the model of an imported graph (its refractory is unused).
-IMPORTED_PREFIX = "nir:"
 
 #: Ranges of single values, defined here once: key -> (low, low included, high, unit, reason).
 LIMITS = {
@@ -292,8 +289,6 @@ def _check_steps(cfg: ModelConfig, bad) -> None:
         bad(f"dt = {cfg.dt:g} s is not a whole number of microseconds of at least 1 us: frames are cut from "
             f"the events' microsecond timestamps with a window of round(dt * 1e6) = {round(cfg.dt * 1e6)} us "
             f"(neuromap.frames.binning), which would not be dt; give {_nearest(cfg.dt, 1e-6, 1, steps=False)}")
-    if cfg.name.startswith(IMPORTED_PREFIX):
-        return
     n = cfg.refractory / cfg.dt
     if n > MAX_REFRACTORY_STEPS:
         bad(f"refractory = {cfg.refractory:g} s is more than {MAX_REFRACTORY_STEPS} steps of dt = {cfg.dt:g} s "

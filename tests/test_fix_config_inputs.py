@@ -89,7 +89,9 @@ def test_shipped_and_test_models_keep_loading():
     assert cfg.replace(dt=0.02).refractory_steps == 100
     assert _model(dt=float(np.float32(0.04))).refractory_steps == 50     # a float32 dt (NIR files)
     # an imported graph's model: its refractory periods are the nodes', the key is not used
-    assert model_from_dict({**BASE, "name": "nir:hexapod_gait", "dt": 10.0, "tau": 100.0, "tau_ge": 100.0}).dt == 10.0
+    # an imported graph's model carries its output population's period in whole steps (neuromap.nir.model)
+    assert model_from_dict({**BASE, "name": "nir:hexapod_gait", "dt": 10.0, "tau": 100.0, "tau_ge": 100.0,
+                            "refractory": 0.0}).dt == 10.0
 
 
 # ---- defect 11: a region of interest must be square ---------------------------------------------

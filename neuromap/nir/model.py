@@ -86,13 +86,17 @@ def _config(info: dict, net, *, and_block: int | None, roi, exported: dict | Non
     elif isinstance(base["roi"], (list, tuple)) and (base["roi"][3] // b, base["roi"][2] // b) != (h, w):
         raise UserError(f"roi {base['roi']} with and_block {b} gives {base['roi'][3] // b}x{base['roi'][2] // b} "
                         f"inputs; the graph takes {h}x{w}")
-    n = net.pop(net.output).n
+    out = net.pop(net.output)
+    n = out.n
     if n != N_LEGS:     # (model_from_dict would refuse it too, without naming the node)
         raise UserError(f"graph: output {net.output!r} has {n} neuron{'s' * (n != 1)}; neuromap's networks drive "
                         f"the hexapod's {N_LEGS} legs, one output neuron each (the student, the leg labels and the "
                         f"gait scores read them so)")
+    # refractory: the output population's own (whole steps of dt, as the model loader wants; the
+    # graph's nodes hold the periods the backends run)
     base.update(name=f"nir:{base.get('name', 'network')}"[:60], dt=net.dt, n_neurons=n,
-                prior_means=[0.0] * n, prior_widths=[0.35] * n, priors="fixed")
+                prior_means=[0.0] * n, prior_widths=[0.35] * n, priors="fixed",
+                refractory=int(out.refractory_steps) * float(net.dt))
     if not base["dt"] < base["tau"] or not base["dt"] < base["tau_ge"]:
         base["tau"] = base["tau_ge"] = max(base["tau"], 10 * base["dt"])  # unused by a graph; keeps the file valid
     return model_from_dict(base, "imported model")
