@@ -1,5 +1,8 @@
 """``neuromap validate REC --model MODEL_DIR --out DIR``: run every backend on the same input
-frames and compare them pairwise (``crossval.json`` + ``crossval.md``/``.html`` report)."""
+frames and compare them pairwise (``crossval.json`` + ``crossval.md``/``.html`` report). Exit 3,
+writing nothing, when a backend is missing or fails, or when backends meant to agree do not
+(the targets are neuromap.crossval.verdict's: float backends identical spike steps, lava-fixed
+nearly all spikes within ±1 step)."""
 from __future__ import annotations
 
 from neuromap.commands._common import add_andpool_arg, add_deadline_arg, add_roi_arg
@@ -25,9 +28,10 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
+    """Exit 0 only when every backend ran and those meant to agree do (the workflow logs the
+    comparison's lines itself, so they are shown also when the verdict fails: exit 3)."""
     import sys
 
-    from neuromap.report.crossval import summary_lines
     from neuromap.workflows.validate import validate_to_dir
 
     def log(msg):
@@ -37,7 +41,5 @@ def run(args) -> int:
     result = validate_to_dir(args.recording, args.model, args.out, backends=backends, roi=args.roi,
                              brian2_target=args.brian2_target, loihi=not args.no_loihi_check, log=log,
                              deadline_s=args.deadline, andpool=args.andpool)
-    for line in summary_lines(result):
-        log(line)
     log(f"wrote {args.out}/crossval.json and crossval.md")
     return 0

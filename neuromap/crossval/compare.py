@@ -8,7 +8,9 @@ each ordered pair (a, b) -- a is the earlier backend in ``runs``, taken as the r
 * **agreement within +-k steps** (k = 1, 2): a one-to-one matching of a's and b's spikes of each
   neuron with ``|step_a - step_b| <= k`` (greedy in time order, which is maximal for this
   interval matching); ``recall_k`` = matched / spikes of a, ``extra_k`` = (spikes of b -
-  matched) / spikes of a (b's spikes that match none of a's, relative to a's count);
+  matched) / spikes of a (b's spikes that match none of a's, relative to a's count)
+  (:func:`agreement`; a silent a against a b that fired is recall 0, extra 1: disagreement, not a
+  vacuous 100 %); whether a pair meets its backends' target is :mod:`neuromap.crossval.verdict`;
 * **van Rossum distance** (tau = :data:`VAN_ROSSUM_TAU_S` = 0.2 s unless given): each spike
   train convolved with ``exp(-t/tau) H(t)``; ``D^2 = (2/tau) * integral (f_a - f_b)^2 dt``,
   which in closed form is ``sum_ij e^{-|a_i-a_j|/tau} + sum_ij e^{-|b_i-b_j|/tau} - 2 sum_ij
@@ -30,7 +32,8 @@ nearest spike of the other run, and for the run that did not fire at that step w
 refractory after a spike of its own -- the same spike shifted -- or else how far below threshold
 it was, ``silent_margin_mV`` in mV for a model in volts, ``silent_margin`` in units of v for a
 dimensionless one: a miss within :data:`NEAR_THRESHOLD_MV` (the same number, 5e-4, in units of v
-for a dimensionless model) is a rounding or quantization effect, a far one a model difference);
+for a dimensionless model: :func:`near_threshold`) is a rounding or quantization effect, a far one a
+model difference);
 ``disagreement_kinds`` counts them: shifted by <= 2 steps, a miss within that margin of threshold,
 shifted further (nearest spike of the other run within the
 refractory period, default 10 steps), unpaired. (Misses and extras both have a silent run.)
@@ -58,6 +61,27 @@ VOLTS = "V"              # v_unit of neuromap's own model
 def v_scale(v_unit: str | None) -> tuple[str, float]:
     """(the unit v differences are reported in, the factor from v's own unit to it)."""
     return ("mV", 1e3) if v_unit == VOLTS else ("units of v", 1.0)
+
+
+def near_threshold(v_unit: str | None) -> tuple[str, float, str]:
+    """(the key of a disagreement's silent margin, the margin below which a silent run counts as
+    near threshold, the unit both are in): 0.5 mV for a model in volts, the same number 5e-4 in
+    units of v for a dimensionless one (there is no millivolt to speak of). One rule, read by the
+    comparison and by the words and tables of the report."""
+    if v_unit == VOLTS:
+        return "silent_margin_mV", NEAR_THRESHOLD_MV, "mV"
+    return "silent_margin", NEAR_THRESHOLD_MV * 1e-3, v_scale(v_unit)[0]
+
+
+def agreement(matched: int, na: int, nb: int) -> dict:
+    """``matched`` of run a's ``na`` spikes paired one-to-one with spikes of run b (``nb`` spikes):
+    ``recall`` = matched / na and ``extra`` = b's unpaired spikes (nb - matched) / na. Where a fired
+    nothing there is no share of it to recall: both silent is full agreement (recall 1, extra 0),
+    b firing against a silent a none at all (recall 0, extra 1) -- spikes in one run and none in the
+    other must read as disagreement, never as a vacuous 100 % within +-k."""
+    if na:
+        return {"matched": int(matched), "recall": matched / na, "extra": (nb - matched) / na}
+    return {"matched": int(matched), "recall": float(nb == 0), "extra": float(nb > 0)}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -110,8 +134,7 @@ def compare_pair(a: SnnRun, b: SnnRun, dt: float, *, v_thresh: float | None = No
     """All pairwise measures of run ``b`` against run ``a`` (see module docstring); ``v_unit``: the
     unit of the runs' v ("V", neuromap's model) or None (dimensionless, a foreign NIR graph's)."""
     unit, scale = v_scale(v_unit)
-    margin_key, near = ("silent_margin_mV", NEAR_THRESHOLD_MV) if v_unit == VOLTS else \
-        ("silent_margin", NEAR_THRESHOLD_MV * 1e-3)
+    margin_key, near, _ = near_threshold(v_unit)
     if a.spikes.shape != b.spikes.shape:
         raise ValueError(f"runs have different shapes {a.spikes.shape} and {b.spikes.shape}")
     T, n = a.spikes.shape
@@ -160,11 +183,7 @@ def compare_pair(a: SnnRun, b: SnnRun, dt: float, *, v_thresh: float | None = No
             kinds["shifted_more"] += 1
         else:
             kinds["other"] += 1
-    na = max(tot["a_spikes"], 1)
-    within = {}
-    for k in TOLERANCES:
-        within[f"pm{k}"] = {"matched": matched[k], "recall": matched[k] / na if tot["a_spikes"] else 1.0,
-                            "extra": (tot["b_spikes"] - matched[k]) / na if tot["a_spikes"] else float(tot["b_spikes"] > 0)}
+    within = {f"pm{k}": agreement(matched[k], tot["a_spikes"], tot["b_spikes"]) for k in TOLERANCES}
     out = {"a": names[0], "b": names[1], "identical_spikes": bool(np.array_equal(a.spikes, b.spikes)),
            "totals": tot, "within": within, "per_neuron": per,
            "van_rossum": {"tau_s": tau_vr, "total": float(np.sqrt(np.sum(np.square(vr)))), "per_neuron": vr},
@@ -232,6 +251,7 @@ def compare(runs: Mapping[str, SnnRun], dt: float, *, movements=None, v_thresh: 
             "params": {"van_rossum_tau_s": tau_vr, "tolerances_steps": list(TOLERANCES),
                        "v_thresh": v_thresh, "refractory_steps": refractory_steps,
                        "v_unit": v_unit, "v_reported_in": v_scale(v_unit)[0],
+                       "near_threshold": near_threshold(v_unit)[1],
                        "reference_of_a_pair": "the earlier backend (a)"},
             "pairs": pairs}
 

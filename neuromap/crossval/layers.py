@@ -4,8 +4,11 @@
 frames and says, per population, how many spikes each backend fired, whether they are identical to
 the first backend's, and the share matched one-to-one within +-1 step
 (:func:`neuromap.crossval.compare.match_within`), with the extra spikes, as fractions of the first
-backend's spikes; ``v_unit`` is the network's unit of v (``Network.meta``: "V" for a graph neuromap
-exported, None for a foreign one's own units).
+backend's spikes (the rule of a pair's output comparison, :func:`neuromap.crossval.compare.agreement`:
+a silent first backend against one that fired is no agreement); ``v_unit`` is the network's unit of v
+(``Network.meta``: "V" for a graph neuromap exported, None for a foreign one's own units). Every
+population is judged against its backends' target (:func:`neuromap.crossval.verdict.judge`) and
+shown in ``neuromap validate``'s lines and report, hidden ones as the output.
 """
 from __future__ import annotations
 
@@ -13,7 +16,7 @@ from typing import Mapping
 
 import numpy as np
 
-from neuromap.crossval.compare import match_within
+from neuromap.crossval.compare import agreement, match_within
 
 
 def layer_agreement(layers: Mapping, net) -> dict:
@@ -35,7 +38,5 @@ def layer_agreement(layers: Mapping, net) -> dict:
 def within_one_step(a: np.ndarray, b: np.ndarray) -> dict:
     """Spikes of ``b`` (T, n) matched one-to-one to ``a``'s within +-1 step, per neuron; recall and
     extra as fractions of a's spikes."""
-    na = int(a.sum())
     m = sum(match_within(np.flatnonzero(a[:, j]), np.flatnonzero(b[:, j]), 1) for j in range(a.shape[1]))
-    return {"matched": int(m), "recall": m / na if na else 1.0,
-            "extra": (int(b.sum()) - m) / na if na else float(b.sum() > 0)}
+    return agreement(int(m), int(a.sum()), int(b.sum()))

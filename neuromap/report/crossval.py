@@ -1,9 +1,13 @@
 """The cross-validation section of a report: tables, the summary in words, the figures, and the
 ``neuromap validate`` output folder (``crossval.json``, ``crossval.md``/``.html``, ``runs.npz``).
 
-The measures themselves are :mod:`neuromap.crossval.compare`'s; the figures
-:mod:`neuromap.report.figures`'s (raster with disagreements circled, overlaid membrane traces with
-disagreement steps marked, |dv| per backend).
+The measures themselves are :mod:`neuromap.crossval.compare`'s, the per-population ones of an
+imported network :mod:`neuromap.crossval.layers`' (shown, line and table, for every population: a
+hidden layer's disagreement is one too), the targets and the verdict
+:mod:`neuromap.crossval.verdict`'s; the figures :mod:`neuromap.report.figures`'s (raster with
+disagreements circled, overlaid membrane traces with disagreement steps marked, |dv| per backend).
+v's unit follows the model (mV, or "units of v" for a dimensionless graph:
+:func:`neuromap.crossval.compare.near_threshold`), in the words as in the tables.
 """
 from __future__ import annotations
 
@@ -12,7 +16,8 @@ from typing import Mapping
 
 import numpy as np
 
-from neuromap.crossval.compare import NEAR_THRESHOLD_MV
+from neuromap.crossval.compare import VOLTS, near_threshold
+from neuromap.crossval.verdict import TARGETS, check_of
 from neuromap.snn.backend import SnnRun
 
 
@@ -22,15 +27,42 @@ def pairs_table(result: dict):
     rows = []
     for p in result["pairs"]:
         t = p["totals"]
+        v = p.get("v") or {"unit": "mV", **p["v_mV"]}     # (a crossval.json from before "v")
         rows.append({"a": p["a"], "b": p["b"], "identical": "yes" if p["identical_spikes"] else "no",
                      "spikes a": t["a_spikes"], "spikes b": t["b_spikes"], "matches": t["matches"],
                      "misses": t["misses"], "extras": t["extras"],
                      "within ±1": p["within"]["pm1"]["recall"], "extra ±1": p["within"]["pm1"]["extra"],
                      "within ±2": p["within"]["pm2"]["recall"],
                      "van Rossum": p["van_rossum"]["total"],
-                     "v max |d| mV": p["v_mV"]["max_abs"], "v RMS mV": p["v_mV"]["rms"],
-                     "v max rel": p["v_mV"]["max_rel"],
-                     "same gait": {True: "yes", False: "no"}.get(p.get("same_gait_accuracy"), "-")})
+                     f"v max |d| {v['unit']}": v["max_abs"], f"v RMS {v['unit']}": v["rms"],
+                     "v max rel": v["max_rel"],
+                     "same gait": {True: "yes", False: "no"}.get(p.get("same_gait_accuracy"), "-"),
+                     "target": _verdict_cell(check_of(result.get("verdict"), p["a"], p["b"]))})
+    return pd.DataFrame(rows)
+
+
+def _verdict_cell(c: dict | None) -> str:
+    return "-" if c is None else f"{c['target']}: {'met' if c['meets'] else 'FAILED'}"
+
+
+def layers_table(result: dict):
+    """One row per population x backend of an imported network (``result["network"]``), every
+    backend against the first: spikes, identity, +-1-step agreement and the target's verdict."""
+    import pandas as pd
+
+    net = result.get("network") or {}
+    ref = net.get("reference")
+    rows = []
+    for name, lay in net.get("populations", {}).items():
+        for b, n in lay["spikes"].items():
+            w = lay[f"within_1_step_of_{ref}"][b]
+            rows.append({"population": name, "kind": lay["kind"], "neurons": lay["n"],
+                         "output": "yes" if name == net["output"] else "no", "backend": b,
+                         f"spikes {ref}": lay["spikes"][ref], "spikes": n,
+                         "identical": "yes" if lay[f"identical_to_{ref}"][b] else "no",
+                         "matched ±1": w["matched"], "within ±1": w["recall"], "extra ±1": w["extra"],
+                         "target": "(reference)" if b == ref else _verdict_cell(
+                             check_of(result.get("verdict"), ref, b, None if name == net["output"] else name))})
     return pd.DataFrame(rows)
 
 
@@ -49,6 +81,7 @@ def gait_table(result: dict):
 def disagreements_table(result: dict, limit: int = 40):
     import pandas as pd
 
+    key, _, unit = near_threshold(result["params"].get("v_unit", VOLTS))
     rows = []
     for p in result["pairs"]:
         for d in p["disagreements"][:limit]:
@@ -56,30 +89,69 @@ def disagreements_table(result: dict, limit: int = 40):
                          "kind": d["kind"] + (" (b missed a's spike)" if d["kind"] == "miss" else " (b only)"),
                          "nearest other spike (steps)": d["nearest_offset_steps"],
                          "silent run": "refractory" if d.get("silent_refractory") else (
-                             f"{d['silent_margin_mV']:.3g} mV below threshold" if "silent_margin_mV" in d else "-")})
+                             f"{d[key]:.3g} {unit} below threshold" if key in d else "-")})
     return pd.DataFrame(rows)
 
 
+def _within_words(w: dict, a: str, na: int, b: str, nb: int) -> str:
+    """The +-1-step agreement of ``b`` with the reference ``a`` in words (a silent a: none)."""
+    if na == 0:
+        return f"0.0% within ±1 step ({a} fired none; all {nb} of {b}'s spikes extra)" if nb else \
+            "both silent"
+    return f"{100 * w['recall']:.1f}% within ±1 step ({100 * w['extra']:.1f}% extra)"
+
+
+def _verdict_words(c: dict | None) -> str:
+    """A check of :func:`neuromap.crossval.verdict.judge` in words ("" when not judged)."""
+    if c is None:
+        return ""
+    if c["meets"]:
+        return f"; meets its target ({c['target']})"
+    return f"; FAILS its target {c['target']} ({TARGETS[c['target']]})"
+
+
 def summary_lines(result: dict) -> list[str]:
-    """One line per pair, in words."""
+    """One line per pair, in words; for an imported network one per population (every backend
+    against the first, hidden layers included); and the verdict (when judged)."""
     out = []
+    verdict = result.get("verdict")
+    _, near, unit = near_threshold(result["params"].get("v_unit", VOLTS))
     for p in result["pairs"]:
         t = p["totals"]
         if p["identical_spikes"]:
             s = f"{p['a']} vs {p['b']}: identical spike steps ({t['a_spikes']} spikes)"
         else:
+            k = p["disagreement_kinds"]
+            pm1 = _within_words(p["within"]["pm1"], p["a"], t["a_spikes"], p["b"], t["b_spikes"])
             s = (f"{p['a']} vs {p['b']}: {t['matches']} of {t['a_spikes']} spikes at the same step, {t['misses']} missed, "
-                 f"{t['extras']} extra; {100 * p['within']['pm1']['recall']:.1f}% within ±1 step "
-                 f"({100 * p['within']['pm1']['extra']:.1f}% extra); of {p['n_disagreements']} disagreements "
-                 f"{p['disagreement_kinds']['shifted_le2']} are a spike shifted by 1-2 steps, "
-                 f"{p['disagreement_kinds']['near_threshold']} where the silent run was within {NEAR_THRESHOLD_MV} mV "
-                 f"of threshold, "
-                 f"{p['disagreement_kinds']['shifted_more']} shifted further, {p['disagreement_kinds']['other']} "
-                 f"unpaired")
+                 f"{t['extras']} extra; {pm1}; "
+                 f"of {p['n_disagreements']} disagreements {k['shifted_le2']} are a spike shifted by 1-2 steps, "
+                 f"{k['near_threshold']} where the silent run was within {near:g} {unit} of threshold, "
+                 f"{k['shifted_more']} shifted further, {k['other']} unpaired")
         v = p.get("v") or {"unit": "mV", **p["v_mV"]}
         if v["max_abs"] is not None:
             s += f"; v max |dv| {v['max_abs']:.3g} {v['unit']} (rel {v['max_rel']:.2g})"
-        out.append(s)
+        out.append(s + _verdict_words(check_of(verdict, p["a"], p["b"])))
+    net = result.get("network")
+    if net:
+        ref = net["reference"]
+        for name, lay in net["populations"].items():
+            na, parts = lay["spikes"][ref], []
+            for b, nb in lay["spikes"].items():
+                if b == ref:
+                    continue
+                words = "identical" if lay[f"identical_to_{ref}"][b] else \
+                    _within_words(lay[f"within_1_step_of_{ref}"][b], ref, na, b, nb)
+                parts.append(f"{b} {nb} ({words}"
+                             + _verdict_words(check_of(verdict, ref, b, None if name == net["output"] else name))
+                             + ")")
+            role = "output" if name == net["output"] else "hidden"
+            out.append(f"population {name} ({role}, {lay['kind']}, {lay['n']} neurons): {ref} {na} spikes"
+                       + (": " + ", ".join(parts) if parts else ""))
+    if verdict:
+        bad = [c for c in verdict["checks"] if not c["meets"]]
+        out.append(f"verdict: {len(bad)} of {len(verdict['checks'])} checks FAIL their target" if bad else
+                   f"verdict: the backends agree (all {len(verdict['checks'])} checks meet their target)")
     return out
 
 
@@ -108,8 +180,12 @@ def add_to_report(report, result: dict, runs: Mapping[str, SnnRun], *, movements
         "fired and b did not at that step, *extras* = b fired and a did not; *within ±k* = share of a's spikes "
         "matched one-to-one by a spike of b at most k steps away, *extra ±k* = b's unmatched spikes relative to "
         f"a's count; van Rossum distance with tau = {result['params']['van_rossum_tau_s']} s, normalised so "
-        "that one unmatched spike counts 1; membrane differences over all steps and neurons.")
+        "that one unmatched spike counts 1; membrane differences over all steps and neurons. Targets: "
+        + "; ".join(f"*{k}*: {v}" for k, v in TARGETS.items()) + ".")
     report.table(f"{prefix} pairs", pairs_table(result), caption="every pair of backends, same input frames")
+    if result.get("network"):
+        report.table(f"{prefix} layers", layers_table(result),
+                     caption=f"every population of the network, each backend against {result['network']['reference']}")
     if any(b["gait"] for b in result["backends"].values()):
         report.table(f"{prefix} gait", gait_table(result), caption="gait accuracy of each backend against the ground truth")
     lc = result.get("loihi_check")
@@ -128,12 +204,13 @@ def add_to_report(report, result: dict, runs: Mapping[str, SnnRun], *, movements
     traces_figure(runs, result, dt, report.figure_path(f"{prefix} traces"), v_thresh=result["params"]["v_thresh"])
     report.figure(f"{prefix} traces", f"membrane potentials overlaid and their difference to {names[0]}; "
                   "red lines: steps of spike disagreements")
+    _, near, unit = near_threshold(result["params"].get("v_unit", VOLTS))
     dt_ = disagreements_table(result)
     if len(dt_):
         report.table(f"{prefix} disagreements", dt_,
                      caption="where spikes differ (first 40 per pair); 'silent run' is the run without a spike at that "
                              "step: refractory (it had fired shortly before: the same spike, shifted), or how far below "
-                             "threshold it was (a fraction of a mV: rounding/quantization; mV: a model difference)")
+                             f"threshold it was (under {near:g} {unit}: rounding/quantization; more: a model difference)")
 
 
 def write(out_dir, result: dict, runs: Mapping[str, SnnRun], *, movements=None, title: str = "Cross-validation") -> Path:

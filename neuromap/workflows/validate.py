@@ -1,8 +1,9 @@
 """Cross-validation of the backends on one recording (``neuromap validate`` and the demo).
 
 :func:`validate_to_dir` runs every named backend on the same input frames, compares them
-pairwise (:mod:`neuromap.crossval.compare`), checks the lava-fixed run against brian2-loihi and
-writes ``crossval.json`` with its report.
+pairwise (:mod:`neuromap.crossval.compare`), checks the lava-fixed run against brian2-loihi,
+judges whether the backends meant to agree do (:mod:`neuromap.crossval.verdict`: a check that
+cannot fail is none) and writes ``crossval.json`` with its report.
 """
 from __future__ import annotations
 
@@ -14,16 +15,29 @@ import numpy as np
 from neuromap.crossval.compare import compare
 from neuromap.crossval.layers import layer_agreement
 from neuromap.crossval.loihi_check import loihi_check
-from neuromap.report.crossval import write
+from neuromap.crossval.verdict import error_lines, judge
+from neuromap.report.crossval import summary_lines, write
 from neuromap.snn.backend import SnnRun
 
 
-def _check_fixed_fits(cfg, backends, net=None) -> None:
-    """Refuse, before any backend runs, to validate lava-fixed on a model Loihi 1 cannot hold
-    (:func:`neuromap.loihi.mapping.check_loihi1`; an imported network:
-    :func:`neuromap.loihi.graph_mapping.check_loihi_weights`): one line naming the limit and the
-    ``--backends`` to validate the others with. (Refused rather than left out: a cross-validation
-    that quietly lacks one of the backends asked for would read as if all of them agreed.)"""
+def _others(backends, name: str) -> str:
+    """The ``--backends`` that leave ``name`` out, as a hint ending a refusal."""
+    others = [b for b in dict.fromkeys(backends) if b != name]
+    return (f"validate the others with --backends {','.join(others)}" if len(others) >= 2 else
+            f"name at least two backends other than {name} with --backends (e.g. numpy,brian2,lava)")
+
+
+def _check_fixed_fits(cfg, backends, net=None, w=None) -> None:
+    """Refuse, before any backend runs, to validate lava-fixed on a model its mapping refuses: one
+    Loihi 1 cannot hold (:func:`neuromap.loihi.mapping.check_loihi1`) or whose parameters its
+    mapping refuses (:func:`neuromap.loihi.mapping.map_model` with the trained weights ``w``, as
+    the backend's own run makes it: that run on no frames maps and stops before Lava starts, so
+    every refusal of the mapping is found, decays beyond 12 bits included; an imported network:
+    :func:`neuromap.loihi.graph_mapping.map_network` and ``check_loihi_weights``): one line naming
+    lava-fixed, the reason and the ``--backends`` to validate the others with. (Up front, because
+    the other backends otherwise ran first and the refusal then named no backend; refused rather
+    than left out, because a cross-validation that quietly lacks one of the backends asked for
+    would read as if all of them agreed.)"""
     if "lava-fixed" not in backends:
         return
     from neuromap.errors import UserError
@@ -35,18 +49,27 @@ def _check_fixed_fits(cfg, backends, net=None) -> None:
             check_loihi_weights(map_network(net))
             return
         except UserError as exc:
-            why = str(exc)
+            why = f"the Loihi mapping refuses this network, so backend lava-fixed cannot run it ({exc})"
     else:
         from neuromap.loihi.mapping import loihi1_limits
+        from neuromap.snn import get_backend
 
         problems = loihi1_limits(cfg)
-        if not problems:
-            return
-        why = f"Loihi 1 cannot hold this model, so lava-fixed cannot run it ({'; '.join(problems)})"
-    others = [b for b in dict.fromkeys(backends) if b != "lava-fixed"]
-    hint = (f"validate the others with --backends {','.join(others)}" if len(others) >= 2 else
-            "name at least two other backends with --backends (e.g. numpy,brian2,lava)")
-    raise UserError(f"{why}; nothing was run: {hint}")
+        if problems:
+            why = f"Loihi 1 cannot hold this model, so lava-fixed cannot run it ({'; '.join(problems)})"
+        else:
+            try:
+                be = get_backend("lava-fixed")
+            except UserError:   # not installed: reported with the other backends' failures (exit 3)
+                return
+            try:   # no frames: the run maps the model (map_model, with every refusal it makes) and stops
+                be.run(np.zeros((0, w.shape[1]), bool), w, cfg)
+                return
+            except UserError as exc:
+                why = f"the Loihi mapping refuses this model, so backend lava-fixed cannot run it ({exc})"
+            except Exception:   # noqa: BLE001 - a crash, not a refusal: the run below reports it (exit 3)
+                return
+    raise UserError(f"{why}; nothing was run: {_others(backends, 'lava-fixed')}")
 
 
 def validate_to_dir(recording, model_dir, out_dir, *, backends=None, roi=None, brian2_target: str | None = None,
@@ -60,9 +83,13 @@ def validate_to_dir(recording, model_dir, out_dir, *, backends=None, roi=None, b
     says per backend where it ran. ``deadline_s`` bounds the Lava runs (:func:`neuromap.lava_net.runner.command_deadline`).
     A model Loihi 1 cannot hold (refractory beyond 63 steps) with ``lava-fixed`` among ``backends``
     is refused before anything runs (:class:`~neuromap.errors.UserError`, exit 2, naming the
-    ``--backends`` that leave it out). A backend that is missing or fails makes the whole command fail
+    ``--backends`` that leave it out), and so is one whose decays or threshold the Loihi mapping
+    cannot represent. A backend that is missing or fails makes the whole command fail
     (:class:`~neuromap.errors.ToolError`, exit code 3, one line per failed backend, after the other
-    backends ran) and nothing is written to ``out_dir``."""
+    backends ran) and nothing is written to ``out_dir``; so do backends meant to agree that do not
+    (:func:`neuromap.crossval.verdict.judge`, ``result["verdict"]``; one line per failed check, after
+    the comparison's lines were logged). ``log`` gets each backend's line, the comparison in words
+    (:func:`neuromap.report.crossval.summary_lines`) and the Loihi check."""
     from neuromap.lava_net.runner import command_deadline
 
     with command_deadline(deadline_s):
@@ -100,7 +127,7 @@ def _validate(recording, model_dir, out_dir, *, backends, roi, brian2_target, lo
     else:
         cfg, w = load_trained(model_dir)
         n_in = w.shape[1]
-        _check_fixed_fits(cfg, backends)
+        _check_fixed_fits(cfg, backends, w=w)
     truth = load_truth(recording)
     frames, pre = input_frames(recording, cfg, roi_from_arg(roi, cfg.and_block),
                                roi_flag="--roi" if roi is not None else None)
@@ -141,8 +168,11 @@ def _validate(recording, model_dir, out_dir, *, backends, roi, brian2_target, lo
             else:
                 r = be.run(frames, w, cfg, **kw)
             pools[name] = andpool_summary(be, form)
-        except (DeadlinePassed, UserError):   # (UserError: the input cannot run there, e.g. weights
-            raise                             # beyond Loihi's weight exponent: exit 2, not a crash)
+        except DeadlinePassed:
+            raise
+        except UserError as exc:   # the input cannot run there: exit 2, not a crash, naming the backend
+            raise UserError(f"validate: backend {name} cannot run this input: {exc}; "
+                            f"{_others(backends, name)}") from None
         except Exception as exc:  # noqa: BLE001 - run the others, then fail listing every failure
             failures.append(f"validate: backend {name} failed: {type(exc).__name__}: {' '.join(str(exc).split())}")
             log(failures[-1])
@@ -182,5 +212,11 @@ def _validate(recording, model_dir, out_dir, *, backends, roi, brian2_target, lo
     elif loihi:
         result["loihi_check"] = {"done": False, "why": "a network imported from NIR has no brian2-loihi twin"
                                  if net is not None else "no lava-fixed run to check"}
+    result["verdict"] = judge(result)
+    for line in summary_lines(result):
+        log(line)
+    if not result["verdict"]["agree"]:
+        bad = error_lines(result["verdict"])
+        raise ToolError(f"{len(bad)} comparison(s) of backends meant to agree failed", lines=bad)
     write(out_dir, result, runs, movements=movements, title=f"Cross-validation: {Path(str(recording)).name}")
     return result
