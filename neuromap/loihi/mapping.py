@@ -39,12 +39,22 @@ The mapping replaces the driving force :math:`E - x` (which falls from E at rest
   compartment resets only v, so this is a neuromap extension of the Loihi 1 neuron, reported in
   the mapping's notes.
 
-:math:`E_{eff}` (``driving_force``): ``"calibrated"`` (default) picks the value in
-:math:`[E-\theta, E]` for which single-frame drives G of a neuron at rest fire at the same step
-in the CUBA form as in the reference, over the range of drives that make the reference fire
-(from the smallest such drive G* to 8 G*), preferring, among equally good values, the one whose
-smallest firing drive is closest to G*; ``"mid"`` is the driving force half-way to threshold,
-:math:`E - \theta/2`; ``"rest"`` is E; a number is taken as volts.
+- decays: :math:`d_u` and :math:`d_v` are 12-bit (0..4095). A time constant longer than
+  :math:`8192\,\Delta t` rounds :math:`4096\,\Delta t/\tau_{g_e}` to 0, i.e. :math:`d_u = -1`: too long
+  for Loihi's current decay at this dt (tau_ge = 1000 s at dt = 0.04 s); :math:`d_v` = 4096 (tau within
+  0.012 % of dt) is too short for the voltage decay. Both are refused with that reason
+  (:func:`decay_problems`); a tau that long gives :math:`d_v = 0`, no leak, which Loihi holds.
+
+:math:`E_{eff}` (``driving_force``: ``"calibrated"``, ``"mid"``, ``"rest"`` or volts) and the
+check that the CUBA form fires like the model (its smallest single-frame firing drive within
+13 % of the reference's; refused by ``lava-fixed``, ``firing_check``) are
+:mod:`neuromap.loihi.driving_force`'s. **Weight rounding** can bias the drive where weights are
+only a few mantissa steps: a mean relative rounding error of the non-zero weights above
+:data:`WEIGHT_BIAS_NOTE` (5 %) is a note of the mapping (:func:`weight_bias_note`), and
+``imitate``/``train`` say it on stderr. Measured: 0.06-1.8 % on 41 trained models (all w_min = 0),
+17.5 % with w_min = 0.05 (every 0.05 stored as 3 q = 0.0588, +17.7 %; lava-fixed then hit 9/12
+movements where numpy hit 12/12); 5 % is about the default model's driving-force gap (4.5 %), so a
+note says the rounding alone biases the drive as much as the mapping's main approximation.
 
 The resources the mapped network needs on a Loihi 1 core, and the ``describe`` summary of the
 mapping, are :mod:`neuromap.loihi.resources`'s; the integer twin of the neuron is
@@ -52,7 +62,6 @@ mapping, are :mod:`neuromap.loihi.resources`'s; the integer twin of the neuron i
 """
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import asdict, dataclass, field
 
@@ -60,6 +69,9 @@ import numpy as np
 
 from neuromap.config import ModelConfig
 from neuromap.errors import UserError
+from neuromap.loihi.driving_force import (  # noqa: F401  (_ref_latency: kept importable from here)
+    FIRING_DRIVE_TOLERANCE, _ref_latency, choose_driving_force, cuba_min_firing_drive, driving_force_table,
+    firing_mismatch, min_firing_drive)
 
 #: Loihi 1 per-core (and per-chip) limits, with their sources.
 LOIHI1 = {
@@ -87,111 +99,6 @@ LIMIT_SOURCES = (
 
 DECAY_UNITY = 4096
 SHIFT = 6  # Loihi MSB-aligns a_in and vth by 6 bits
-
-
-# ---------------------------------------------------------------------------------------------
-# driving force
-
-def _ref_latency(G: float, cfg: ModelConfig, n: int) -> int | None:
-    """Step at which the reference neuron at rest fires after one frame of drive G (None: never)."""
-    ag = 1.0 - cfg.dt / cfg.tau_ge
-    k_m = cfg.dt / cfg.tau
-    E = cfg.v_exc - cfg.v_rest
-    th = cfg.v_thresh - cfg.v_rest
-    g, x = 0.0, 0.0
-    for k in range(n):
-        g = g * ag + (G if k == 0 else 0.0)
-        x = x + k_m * (-x + g * (E - x))
-        if x >= th:
-            return k
-    return None
-
-
-def _cuba_response(cfg: ModelConfig, n: int) -> np.ndarray:
-    """x[k] of the CUBA form for one frame of unit drive and unit E_eff."""
-    ag = 1.0 - cfg.dt / cfg.tau_ge
-    am = 1.0 - cfg.dt / cfg.tau
-    k_m = cfg.dt / cfg.tau
-    out = np.empty(n)
-    g, x = 0.0, 0.0
-    for k in range(n):
-        g = g * ag + (1.0 if k == 0 else 0.0)
-        x = x * am + k_m * g
-        out[k] = x
-    return out
-
-
-def _cuba_latency(G: float, e_eff: float, resp: np.ndarray, th: float) -> int | None:
-    hit = np.flatnonzero(G * e_eff * resp > th)
-    return int(hit[0]) if hit.size else None
-
-
-def min_firing_drive(cfg: ModelConfig, n: int | None = None) -> float:
-    """G*: the smallest single-frame drive that makes the reference neuron at rest fire."""
-    n = n or max(1, cfg.refractory_steps)
-    lo, hi = 0.0, 1.0
-    while _ref_latency(hi, cfg, n) is None:
-        hi *= 2.0
-        if hi > 1e9:
-            raise UserError("model: no drive makes the neuron fire (check v_thresh, v_exc)")
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        if _ref_latency(mid, cfg, n) is None:
-            lo = mid
-        else:
-            hi = mid
-    return hi
-
-
-def driving_force_table(cfg: ModelConfig, e_eff: float, n_drives: int = 25, span: float = 8.0) -> list[dict]:
-    """Latency (steps after the frame) of the reference and of the CUBA form for single-frame
-    drives G from G* to span*G* (log-spaced), for the report."""
-    n = max(1, cfg.refractory_steps)
-    gstar = min_firing_drive(cfg, n)
-    resp = _cuba_response(cfg, n)
-    th = cfg.v_thresh - cfg.v_rest
-    rows = []
-    for G in np.geomspace(gstar, span * gstar, n_drives):
-        rows.append({"drive": float(G), "reference_step": _ref_latency(G, cfg, n),
-                     "cuba_step": _cuba_latency(G, e_eff, resp, th)})
-    return rows
-
-
-def choose_driving_force(cfg: ModelConfig, driving_force="calibrated") -> float:
-    """E_eff in volts (see the module docstring)."""
-    E = cfg.v_exc - cfg.v_rest
-    th = cfg.v_thresh - cfg.v_rest
-    if isinstance(driving_force, (int, float)) and not isinstance(driving_force, bool):
-        if not 0 < float(driving_force):
-            raise UserError(f"driving force must be positive volts, got {driving_force}")
-        return float(driving_force)
-    if driving_force == "rest":
-        return E
-    if driving_force == "mid":
-        return E - th / 2.0
-    if driving_force != "calibrated":
-        raise UserError(f"driving_force must be 'calibrated', 'mid', 'rest' or volts, got {driving_force!r}")
-    return _calibrated(cfg.dt, cfg.tau, cfg.tau_ge, cfg.v_rest, cfg.v_exc, cfg.v_thresh, cfg.refractory_steps)
-
-
-@functools.lru_cache(maxsize=32)
-def _calibrated(dt, tau, tau_ge, v_rest, v_exc, v_thresh, n_ref) -> float:
-    cfg = ModelConfig(dt=dt, tau=tau, tau_ge=tau_ge, v_rest=v_rest, v_exc=v_exc, v_thresh=v_thresh,
-                      refractory=n_ref * dt)
-    E = v_exc - v_rest
-    th = v_thresh - v_rest
-    n = max(1, n_ref)
-    gstar = min_firing_drive(cfg, n)
-    resp = _cuba_response(cfg, n)
-    drives = np.geomspace(gstar, 8.0 * gstar, 49)
-    ref = np.array([-1 if (r := _ref_latency(G, cfg, n)) is None else r for G in drives])
-    es = np.linspace(E - th, E, 401)
-    above = drives[None, :, None] * es[:, None, None] * resp[None, None, :] > th   # (e, G, k)
-    lat = np.where(above.any(axis=2), above.argmax(axis=2), -1)
-    mism = (lat != ref[None, :]).sum(axis=1)
-    gcuba = th / (es * resp.max())
-    key = mism + np.abs(gcuba - gstar) / gstar / 1e3     # mismatches first, then G* closeness
-    return float(es[int(np.argmin(key))])
 
 
 # ---------------------------------------------------------------------------------------------
@@ -264,8 +171,23 @@ class LoihiMapping:
         return asdict(self)
 
 
+def decay_problems(cfg: ModelConfig, du: int, dv: int) -> list[str]:
+    """Why the decays ``du``, ``dv`` of ``cfg`` do not fit Loihi's 12 bits (0..4095), one phrase
+    each (module docstring: the time constant too long for the current decay, too short for either)."""
+    out = []
+    for name, tau, d, reg, off in (("tau_ge", cfg.tau_ge, du, "current", 1), ("tau", cfg.tau, dv, "voltage", 0)):
+        sym = f"d{'u' if off else 'v'} = round(4096 dt/{name}){' - 1' if off else ''} = {d}"
+        if d < 0:
+            out.append(f"{name} = {tau:g} s is too long for Loihi's 12-bit {reg} decay at dt = {cfg.dt:g} s ({sym}; "
+                       f"Loihi holds {name} < {2 * DECAY_UNITY * cfg.dt:g} s = 8192 dt)")
+        elif d >= DECAY_UNITY:
+            out.append(f"{name} = {tau:g} s is too short for Loihi's 12-bit {reg} decay at dt = {cfg.dt:g} s ({sym} "
+                       f"> 4095; Loihi holds {name} > {cfg.dt * DECAY_UNITY / (DECAY_UNITY - 0.5 + off):.6g} s)")
+    return out
+
+
 def map_model(cfg: ModelConfig, w: np.ndarray | None = None, *, driving_force="calibrated",
-              w_ref: float | None = None, chip_limits: bool = True) -> LoihiMapping:
+              w_ref: float | None = None, chip_limits: bool = True, firing_check: bool = False) -> LoihiMapping:
     """Loihi parameters for model ``cfg`` whose weights are ``w`` (n, N) (see module docstring).
 
     ``w_ref`` is the weight to fit into 8 bits; default ``max(w)``, or ``cfg.w_max`` when ``w`` is
@@ -273,7 +195,9 @@ def map_model(cfg: ModelConfig, w: np.ndarray | None = None, *, driving_force="c
     ``chip_limits``: refuse a model Loihi 1 cannot hold (:func:`check_loihi1`, one-line
     :class:`UserError`), as every user of the integer parameters needs (the ``lava-fixed`` runs, the
     integer twin, the energy counters); False maps it anyway and says what Loihi 1 cannot hold in
-    the notes (a description of the mapping beside a float run, :mod:`neuromap.loihi.resources`)."""
+    the notes (a description of the mapping beside a float run, :mod:`neuromap.loihi.resources`).
+    ``firing_check`` (the ``lava-fixed`` runs): refuse a mapping whose CUBA form does not fire like
+    the model (:func:`~neuromap.loihi.driving_force.firing_mismatch`); otherwise that is a note."""
     if chip_limits:
         check_loihi1(cfg)
     notes = []
@@ -291,8 +215,13 @@ def map_model(cfg: ModelConfig, w: np.ndarray | None = None, *, driving_force="c
     km = cfg.dt / cfg.tau
     du = int(round(DECAY_UNITY * cfg.dt / cfg.tau_ge)) - 1
     dv = int(round(DECAY_UNITY * cfg.dt / cfg.tau))
-    if not 0 <= du < DECAY_UNITY or not 0 <= dv < DECAY_UNITY:
-        raise UserError(f"Loihi mapping: decays du={du}, dv={dv} do not fit 12 bits (dt/tau too large)")
+    if problems := decay_problems(cfg, du, dv):
+        raise UserError(f"Loihi mapping: {'; '.join(problems)}")
+    if mismatch := firing_mismatch(cfg, e_eff):
+        if firing_check:
+            raise UserError(f"lava-fixed cannot run this model faithfully: {mismatch}; use the numpy, brian2 or "
+                            f"lava backend, or a model whose v_thresh lies further below v_exc")
+        notes.append(f"the CUBA form does not fire like the model: {mismatch}")
     weight_exp = 0
     nbits = LOIHI1["weight_mantissa_bits"]
     # largest vth with 255 q >= w_ref, q = 2^e theta / (vth km e_eff)
@@ -302,7 +231,9 @@ def map_model(cfg: ModelConfig, w: np.ndarray | None = None, *, driving_force="c
         notes.append(f"vth {vth} exceeds 17 bits; clipped to {vmax} (weights use fewer than 8 bits)")
         vth = vmax
     if vth < 1:
-        raise UserError("Loihi mapping: weights too large for the threshold (vth < 1)")
+        raise UserError(f"Loihi mapping: weights too large for the threshold (vth < 1): the largest weight, "
+                        f"{w_ref:.3g}, as mantissa 255 needs weights at most {th * (2 ** nbits - 1) / (km * e_eff):.4g} "
+                        f"(w_max or the trained weights)")
     c_v = 64.0 * vth / th
     c_u = c_v * km * e_eff
     q = 64.0 * (2 ** weight_exp) / c_u
@@ -314,9 +245,51 @@ def map_model(cfg: ModelConfig, w: np.ndarray | None = None, *, driving_force="c
         notes.append("reset_conductance: u is set to 0 at a spike and held at 0 while refractory; Loihi 1's "
                      "compartment resets only v (u integrates through the refractory delay), so neuromap's Lava "
                      "neuron adds this reset: not a stock Loihi 1 neuron")
-    return LoihiMapping(du=du, dv=dv, vth=vth, weight_exp=weight_exp, num_weight_bits=nbits,
-                        refractory_steps=n_ref, e_eff=e_eff, c_v=c_v, c_u=c_u, q=q, w_ref=float(w_ref),
-                        v_rest=cfg.v_rest, reset_current=bool(cfg.reset_conductance), notes=notes)
+    m = LoihiMapping(du=du, dv=dv, vth=vth, weight_exp=weight_exp, num_weight_bits=nbits,
+                     refractory_steps=n_ref, e_eff=e_eff, c_v=c_v, c_u=c_u, q=q, w_ref=float(w_ref),
+                     v_rest=cfg.v_rest, reset_current=bool(cfg.reset_conductance), notes=notes)
+    if w is not None and (note := weight_bias_note(m, w)):
+        notes.append(note)
+    return m
+
+
+#: mean relative rounding error of the non-zero weights above which the mapping notes a bias (module doc)
+WEIGHT_BIAS_NOTE = 0.05
+
+
+def _rounding(m: LoihiMapping, w: np.ndarray):
+    """(w, stored weights, non-zero mask, relative error of the non-zero weights, signed)."""
+    w = np.asarray(w, dtype=np.float64)
+    wq = m.weights_from_mantissa(m.quantize(w))
+    nz = w > 0
+    return w, wq, nz, (wq[nz] - w[nz]) / w[nz] if nz.any() else np.zeros(0)
+
+
+def weight_bias_note(m: LoihiMapping, w: np.ndarray) -> str | None:
+    """The note that rounding ``w`` to 8-bit mantissas of ``m`` biases the drive (None: below
+    :data:`WEIGHT_BIAS_NOTE`), stating the bias and its most frequent case."""
+    w, wq, nz, rel = _rounding(m, w)
+    if not rel.size or np.abs(rel).mean() <= WEIGHT_BIAS_NOTE:
+        return None
+    vals, counts = np.unique(w[nz], return_counts=True)
+    top = float(vals[int(np.argmax(counts))])
+    k = int(m.quantize(np.array([top]))[0])
+    return (f"weight rounding biases the drive: the {int(nz.sum())} non-zero weights are stored "
+            f"{np.abs(rel).mean():.1%} off on average (signed mean {rel.mean():+.1%}, their sum "
+            f"{wq[nz].sum() / w[nz].sum() - 1:+.1%}), more than {WEIGHT_BIAS_NOTE:.0%}; the most frequent, {top:.4g} "
+            f"({int(counts.max())} weights), is stored as {k} x q = {k * m.q:.4g} ({k * m.q / top - 1:+.1%}): one mantissa "
+            f"step q = {m.q:.4g} (about w_ref / 255 = {m.w_ref:.4g} / 255) is too coarse for weights of a few q")
+
+
+def weight_warning(cfg: ModelConfig, w: np.ndarray) -> str | None:
+    """:func:`weight_bias_note` of the mapping lava-fixed would run ``w`` with (None where lava-fixed
+    cannot map the model at all: it refuses it with its own reason)."""
+    if loihi1_limits(cfg):
+        return None
+    try:
+        return weight_bias_note(map_model(cfg, w), w)
+    except UserError:
+        return None
 
 
 # ---------------------------------------------------------------------------------------------
@@ -340,14 +313,12 @@ def loihi_run(frames: np.ndarray, mant: np.ndarray, m: LoihiMapping, state=None)
 def quantization_report(m: LoihiMapping, w: np.ndarray, cfg: ModelConfig) -> dict:
     """What quantization cost: bits, scale, saturated / rounded-to-zero weights, rounding error,
     and the driving-force approximation with its error."""
-    w = np.asarray(w, dtype=np.float64)
+    w, wq, nz, rel = _rounding(m, w)
+    rel = np.abs(rel)
     mant = m.quantize(w)
-    wq = m.weights_from_mantissa(mant)
-    nz = w > 0
     maxm = 2 ** m.num_weight_bits - 1
     sat = w > (maxm + 0.5) * m.q
     zero = nz & (mant == 0)
-    rel = np.abs(wq[nz] - w[nz]) / w[nz] if nz.any() else np.zeros(0)
     E = cfg.v_exc - cfg.v_rest
     th = cfg.v_thresh - cfg.v_rest
     df_lo, df_hi = E - th, E
@@ -389,7 +360,9 @@ def quantization_report(m: LoihiMapping, w: np.ndarray, cfg: ModelConfig) -> dic
             "same_step": agree,
             "within_1_step": within1,
             "min_firing_drive_reference": min_firing_drive(cfg),
-            "min_firing_drive_cuba": float(th / (m.e_eff * _cuba_response(cfg, max(1, cfg.refractory_steps)).max())),
+            "min_firing_drive_cuba": cuba_min_firing_drive(cfg, m.e_eff),
+            "min_firing_drive_tolerance": FIRING_DRIVE_TOLERANCE,
+            "fires_like_model": firing_mismatch(cfg, m.e_eff) is None,
             "table": table,
         },
         "notes": list(m.notes),

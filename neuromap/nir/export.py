@@ -32,11 +32,19 @@ units (volts, seconds; a spike is a unit impulse):
   (their I integrates through the period).
 
 What this approximates is measured by :func:`agreement` and written into the graph's metadata
-when a recording is given (``neuromap export --check REC``).
+when a recording is given (``neuromap export --check REC``). The check is judged by the target of
+the fixed-point mapping the graph is (:func:`neuromap.crossval.verdict.meets_within1`: 95 % of the
+conductance model's spikes within +-1 step, at most 5 % extra; spikes in one and none in the other
+fail it), and a check that fails it is refused: one ``error:`` line, exit 2, nothing written
+(measured before: v_thresh 0.1 mV below v_exc passed its own check with "0/0 spikes at the same
+step, 12 NIR spikes", exit 0). A model whose CUBA form does not fire like it
+(:func:`neuromap.loihi.driving_force.firing_mismatch`, which ``lava-fixed`` refuses) is exported
+with a ``warning:`` line and the reason in the approximation's metadata.
 """
 from __future__ import annotations
 
 import json
+import warnings
 
 import numpy as np
 
@@ -57,11 +65,18 @@ def export_graph(model_dir, *, check: dict | None = None):
     nir = require_nir()
 
     from neuromap import __version__
+    from neuromap.loihi.driving_force import firing_mismatch
     from neuromap.loihi.mapping import DECAY_UNITY, map_model
     from neuromap.rundir import load_trained
 
     cfg, w = load_trained(model_dir)
+    if check is not None and not check.get("meets_target", True):
+        raise UserError(f"export --check: the NIR graph does not reproduce the conductance model on "
+                        f"{check['recording']}: {check['judged']}; nothing written")
     m = map_model(cfg, w, chip_limits=False)   # (NIR is not Loihi 1: its refractory limit does not apply)
+    mismatch = firing_mismatch(cfg, m.e_eff)
+    if mismatch:
+        warnings.warn(f"export: the graph's CubaLIF neurons do not fire like the model: {mismatch}", stacklevel=2)
     wq = m.weights_from_mantissa(m.quantize(w))
     b, k = cfg.and_block, cfg.and_threshold
     x, y, rw, rh = cfg.roi
@@ -94,7 +109,8 @@ def export_graph(model_dir, *, check: dict | None = None):
     approx = {
         "neuron": "conductance LIF -> CUBA LIF: g (V_exc - V) ~ g E_eff, E_eff = %.6g V (true driving force "
                   "%.6g..%.6g V); shunting term -g (V - V_rest) dropped" % (
-                      m.e_eff, cfg.v_exc - cfg.v_thresh, cfg.v_exc - cfg.v_rest),
+                      m.e_eff, cfg.v_exc - cfg.v_thresh, cfg.v_exc - cfg.v_rest)
+                  + ("" if mismatch is None else f"; does NOT fire like the model: {mismatch}"),
         "decays": f"tau_syn {tau_syn:.6g} s (model {cfg.tau_ge}), tau_mem {tau_mem:.6g} s (model {cfg.tau}): Loihi's 12-bit decays",
         "weights": f"8-bit mantissas x q = {m.q:.6g} (max rel. rounding error "
                    f"{_max_rel(w, wq):.3g})",
@@ -123,8 +139,10 @@ def _max_rel(w, wq) -> float:
 
 def agreement(model_dir, recording) -> dict:
     """Spikes of the exported graph (numpy reference of :mod:`neuromap.snn.graph`) against the
-    paper's conductance model (numpy reference) on ``recording``'s I10 frames."""
+    paper's conductance model (numpy reference) on ``recording``'s I10 frames, judged by the
+    fixed-point target (``meets_target``, ``judged``: module docstring)."""
     from neuromap.crossval.compare import compare_pair
+    from neuromap.crossval.verdict import TARGETS, meets_within1
     from neuromap.frames.roi import roi_from_arg
     from neuromap.nir.import_ import network_from_graph
     from neuromap.preprocess import input_frames
@@ -138,10 +156,15 @@ def agreement(model_dir, recording) -> dict:
     ref = reference.run(frames, w, cfg)
     sr = graph.snn_run(g, net)
     p = compare_pair(ref, sr, cfg.dt, refractory_steps=cfg.refractory_steps, names=("conductance", "nir"))
-    return {"recording": str(recording), "frames": int(len(frames)), "conductance_spikes": p["totals"]["a_spikes"],
-            "nir_spikes": p["totals"]["b_spikes"], "same_step": p["totals"]["matches"],
-            "within_1_step": p["within"]["pm1"]["matched"], "within_2_steps": p["within"]["pm2"]["matched"],
-            "identical": p["identical_spikes"], "van_rossum_total": p["van_rossum"]["total"]}
+    na, nb, m1 = p["totals"]["a_spikes"], p["totals"]["b_spikes"], p["within"]["pm1"]["matched"]
+    ok = bool(meets_within1(m1, na, nb))
+    return {"recording": str(recording), "frames": int(len(frames)), "conductance_spikes": na,
+            "nir_spikes": nb, "same_step": p["totals"]["matches"],
+            "within_1_step": m1, "within_2_steps": p["within"]["pm2"]["matched"],
+            "identical": p["identical_spikes"], "van_rossum_total": p["van_rossum"]["total"],
+            "meets_target": ok, "target": TARGETS["within1"],
+            "judged": (f"conductance model {na} spikes, NIR graph {nb}, {m1} paired within ±1 step: "
+                       f"{'meets' if ok else 'fails'} the target ({TARGETS['within1']})")}
 
 
 def write_nir(graph, path) -> None:

@@ -9,7 +9,9 @@ A backend runs the six-neuron SNN of :mod:`neuromap.snn.model` over input frames
   one pass of Algorithm 1 with leg ``labels`` (T,) int (0 = none); ``w`` (float64) is updated in
   place; ``step0`` is the global step of frames[0] (it sets the decay of p and m).
 * ``describe(cfg, w) -> dict``: what the backend runs (``backend``, ``arithmetic``, and for the
-  Lava backends ``mapping``: the Loihi parameters, quantization and resources).
+  Lava backends ``mapping``: the Loihi parameters, quantization and resources; float ``lava``,
+  which runs without one, gives ``{"available": False, "reason": ...}`` for a model the
+  fixed-point mapping cannot represent, and ``lava-fixed`` refuses such a model in ``run``).
 
 ``arithmetic`` is ``"float"`` for backends that reproduce the numpy reference to the spike and
 ``"fixed"`` for the Loihi fixed-point mapping, which reproduces its integer twin

@@ -12,7 +12,11 @@ and holds the current u, which Loihi 1 itself does not). ``v`` and ``g`` of the 
 conductance units (``V = V_rest + v / c_v``, ``g = u / c_u``); ``run.raw`` holds the integer
 traces (``"u"``, ``"v"``, int) and the mapping (``"mapping"``). A model Loihi 1 cannot hold (a
 refractory period beyond its 63 clamped steps) is refused with one line before Lava starts
-(:func:`neuromap.loihi.mapping.check_loihi1`, by :func:`~neuromap.loihi.mapping.map_model`).
+(:func:`neuromap.loihi.mapping.check_loihi1`, by :func:`~neuromap.loihi.mapping.map_model`), and so
+is one whose CUBA form does not fire like the model (``firing_check``: its smallest single-frame
+firing drive more than 13 % from the reference's, :mod:`neuromap.loihi.driving_force`; measured
+with v_thresh 0.1 mV below v_exc: 16.9 against 99.7, and lava-fixed fired 12 spikes where the
+float backends fired none).
 
 Learning (:func:`train_pass`) is the Loihi-native version of Algorithm 1: Lava's learning engine
 (``LearningDense``, fixed point, bit-approximate to Loihi) with a three-factor rule whose third
@@ -176,7 +180,7 @@ def run(frames: np.ndarray, w: np.ndarray, cfg: ModelConfig, state: NeuronState 
     """Run the Loihi fixed-point mapping of the SNN with weights ``w`` (n, N) over ``frames``."""
     s = as_frames(frames, cfg)
     w = as_weights(w, cfg)
-    m = map_model(cfg, w, driving_force=driving_force)
+    m = map_model(cfg, w, driving_force=driving_force, firing_check=True)
     n = cfg.n_neurons
     if len(s) == 0:
         return _result({"spikes": np.zeros((0, n), bool), "u": np.zeros((0, n), np.int64),
@@ -243,7 +247,7 @@ def train_pass(frames: np.ndarray, labels: np.ndarray, w: np.ndarray, cfg: Model
     lab = as_labels(labels, len(s))
     if cfg.w_min != 0:
         raise UserError("lava-fixed learning needs w_min = 0 (Loihi's excitatory weights saturate at 0)")
-    m = map_model(cfg, None, w_ref=cfg.w_max)
+    m = map_model(cfg, None, w_ref=cfg.w_max, firing_check=True)
     n = cfg.n_neurons
     if len(s) == 0:
         return _result({"spikes": np.zeros((0, n), bool), "u": np.zeros((0, n), np.int64),

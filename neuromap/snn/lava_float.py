@@ -226,11 +226,19 @@ def train_loops(frames: np.ndarray, labels: np.ndarray, w: np.ndarray, cfg: Mode
 
 def describe_mapping(cfg: ModelConfig, w: np.ndarray) -> dict:
     """The Loihi mapping of this model (parameters, quantization report, resource table); the
-    float backend runs the paper's equations, the numbers say what the chip version costs."""
+    float backend runs the paper's equations, the numbers say what the chip version costs. A model
+    the mapping cannot represent (decays beyond 12 bits, a threshold below one unit) runs all the
+    same: ``{"available": False, "reason": ...}`` (tau_ge = 1000 s was refused outright before)."""
     from neuromap.loihi.resources import describe
 
-    d = describe(cfg, as_weights(w, cfg))
-    d["backend"] = "lava (floating_pt: exact conductance model; mapping shown for the Loihi target)"
+    backend = "lava (floating_pt: exact conductance model; mapping shown for the Loihi target)"
+    w = as_weights(w, cfg)
+    try:
+        d = describe(cfg, w)
+    except UserError as exc:
+        return {"backend": backend, "available": False,
+                "reason": f"no Loihi mapping (this float run does not need one): {exc}"}
+    d["backend"] = backend
     return d
 
 
@@ -465,7 +473,7 @@ def run_pipeline(frames, w: np.ndarray, cfg: ModelConfig, *, andpool: str = "log
     if fixed:
         from neuromap.loihi.mapping import map_model
 
-        m = map_model(cfg, w, driving_force=driving_force)
+        m = map_model(cfg, w, driving_force=driving_force, firing_check=True)
         fixed_params = (m.quantize(w), m.to_dict())
     out = run_supervised(_pipeline_child, frames, T, H, W, w, cfg, andpool, tag, fixed_params,
                          deadline_s=deadline_s or deadline_for(T, steps_per_s=10.0),

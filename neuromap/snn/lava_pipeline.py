@@ -359,7 +359,7 @@ class LavaPipeline:
         from neuromap.loihi.mapping import map_model
         from neuromap.snn import lava_fixed as lf
 
-        m = map_model(cfg, w)
+        m = map_model(cfg, w, firing_check=True)
         out = self._go(m.quantize(w), lf._int_state(state, m, cfg.n_neurons), None, 0, {"mapping": m.to_dict()},
                        "fixed point")
         lf._make_state(out, m, state)
@@ -378,7 +378,7 @@ class LavaPipeline:
 
         if cfg.w_min != 0:
             raise UserError("lava-fixed learning needs w_min = 0 (Loihi's excitatory weights saturate at 0)")
-        m = map_model(cfg, None, w_ref=cfg.w_max)
+        m = map_model(cfg, None, w_ref=cfg.w_max, firing_check=True)
         rule = lf.learning_rule(cfg, m, step0)
         gated = lab * self.host_i10.any(axis=1)  # learn only on frames with a lit I10 pixel (host decides)
         out = self._go(m.quantize(w), lf._int_state(state, m, cfg.n_neurons), gated, step0,

@@ -5,6 +5,12 @@
 ``student.csv``, ``student_cycles.csv``, ``gait.png``) is :mod:`neuromap.rundir`'s. An existing
 ``out_dir`` is checked before any work (:func:`neuromap.rundir.check_run_out`: not the model, not
 inside a model directory, nothing but a previous run directory) and replaced whole.
+
+``lava-fixed`` maps the model before any work (:func:`neuromap.loihi.mapping.map_model` with
+``firing_check``): a model its Loihi mapping cannot run faithfully (decays, threshold, a CUBA
+form that fires on drives the model does not fire on) is one ``error:`` line, exit 2, and weights
+its 8-bit rounding biases (:func:`neuromap.loihi.mapping.weight_bias_note`) a ``warning:`` line.
+The float backends need no mapping: ``lava``'s summary marks it unavailable where there is none.
 """
 from __future__ import annotations
 
@@ -31,6 +37,17 @@ def imitate_to_dir(recording, model_dir, out_dir, *, backend: str = "numpy", roi
         return _imitate(recording, model_dir, out_dir, backend=backend, roi=roi, andpool=andpool)
 
 
+def _check_fixed(cfg, w) -> None:
+    """Refuse a model lava-fixed cannot run faithfully and warn of biased weights (module doc)."""
+    import warnings
+
+    from neuromap.loihi.mapping import map_model, weight_bias_note
+
+    m = map_model(cfg, w, firing_check=True)
+    if note := weight_bias_note(m, w):
+        warnings.warn(f"lava-fixed: {note}; its spikes may differ from the float backends'", stacklevel=2)
+
+
 def _imitate(recording, model_dir, out_dir, *, backend: str, roi, andpool) -> dict:
     from neuromap.snn.lava_pipeline import LAVA_BACKENDS, andpool_summary, backend_for, check_andpool
 
@@ -47,6 +64,8 @@ def _imitate(recording, model_dir, out_dir, *, backend: str, roi, andpool) -> di
     else:
         cfg, w = load_trained(model_dir)
         get_backend(backend)  # unknown name or missing package: before any work
+        if backend == "lava-fixed":
+            _check_fixed(cfg, w)
         if andpool is not None:
             check_andpool(andpool)
         if backend not in LAVA_BACKENDS:

@@ -1,7 +1,11 @@
 """Training phase: learn the leg associations from a recording and write a model directory.
 
 ``neuromap train`` and the demo call :func:`train_to_dir`; the model directory's schema is
-:mod:`neuromap.rundir`'s.
+:mod:`neuromap.rundir`'s. ``lava-fixed`` maps the model before any work (as its training passes
+do: :func:`neuromap.loihi.mapping.map_model` with ``firing_check``), so a model its Loihi mapping
+cannot run faithfully is one ``error:`` line, exit 2, before the recording is read. Trained
+weights that lava-fixed's 8-bit rounding would bias (:func:`neuromap.loihi.mapping.weight_warning`:
+w_min = 0.05 on the default model, +17.7 %) are a ``warning:`` line, whatever the backend.
 """
 from __future__ import annotations
 
@@ -47,6 +51,10 @@ def _train(recording, out_dir, *, roi, backend, config, max_loops, progress, and
         raise UserError("--max-loops must be >= 1")
     cfg = load_model(config)
     be = get_backend(backend)
+    if backend == "lava-fixed":
+        from neuromap.loihi.mapping import map_model
+
+        map_model(cfg, None, w_ref=cfg.w_max, firing_check=True)   # the mapping of every training pass
     if andpool is not None:
         check_andpool(andpool)
     if backend not in LAVA_BACKENDS:
@@ -58,6 +66,7 @@ def _train(recording, out_dir, *, roi, backend, config, max_loops, progress, and
     be, form = backend_for(backend, recording, pre, cfg, andpool)
     res = train(pre, cfg, be, movements=None if truth is None else truth.movements,
                 max_loops=max_loops or cfg.max_loops, progress=progress, labels_source=labels)
+    _warn_weights(cfg, res.w)
     cfg = cfg.replace(prior_means=tuple(float(v) for v in res.priors.means),
                       prior_widths=tuple(float(v) for v in res.priors.widths), prior_rotation=0.0)
     training = training_record(res, cfg, backend=backend, recording=recording, truth=truth)
@@ -74,3 +83,12 @@ def _train(recording, out_dir, *, roi, backend, config, max_loops, progress, and
     with OutputDir(out_dir) as out:
         write_model_dir(out, res, cfg, pre, training=training, summary=summary)
     return res
+
+
+def _warn_weights(cfg, w) -> None:
+    import warnings
+
+    from neuromap.loihi.mapping import weight_warning
+
+    if note := weight_warning(cfg, w):
+        warnings.warn(f"lava-fixed (its Loihi mapping) of these trained weights: {note}", stacklevel=2)
