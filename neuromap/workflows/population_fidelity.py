@@ -47,13 +47,11 @@ import time
 
 import numpy as np
 
+from neuromap.loihi.accuracy import TARGET_EXTRA, TARGET_WITHIN1  # issue 11's fixed-point targets, per robot x gait
 from neuromap.workflows.population import GAITS
 
 #: the Loihi 2 integer conductance neuron's twin, compared beside the registered backends
 COND = "cond-fixed"
-#: fixed-point targets of issue 11 (per robot x gait)
-TARGET_WITHIN1 = 0.95
-TARGET_EXTRA = 0.05
 #: the population's bars: the share of compared robots that must meet a backend's target
 BAR_IDENTICAL = 1.0      # "identical to numpy" is refuted by a single robot
 BAR_FIXED = 0.95         # issue 10's bar (neuromap.workflows.population.TARGETS["robot_fraction"])
