@@ -69,6 +69,12 @@ class ModelWarning(UserWarning):
     """A model file value that neuromap will not use as given (printed as one ``warning:`` line)."""
 
 
+def window_us(dt: float) -> int:
+    """The frame window of a step ``dt`` (seconds) in microseconds, ``round(dt * 1e6)``: the one
+    definition every stage frames events with (the loader keeps it equal to dt, module doc)."""
+    return int(round(dt * 1e6))
+
+
 def whole_steps(value: float, step: float) -> int | None:
     """``value / step`` as an int when it is a whole number to a relative :data:`WHOLE_TOL`, else None."""
     n = value / step

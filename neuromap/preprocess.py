@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from neuromap.config import ModelConfig
+from neuromap.config import ModelConfig, window_us
 from neuromap.errors import UserError
 from neuromap.events import Recording
 from neuromap.frames.binning import n_frames
@@ -228,7 +228,7 @@ def preprocess_chunks(chunks, sensor_size, cfg: ModelConfig, roi, *, duration_us
 
     roi = _check_roi(roi, sensor_size, cfg)
     x0, y0, w, h = roi
-    win = int(round(cfg.dt * 1e6))
+    win = window_us(cfg.dt)
     T = None if duration_us is None else n_frames(duration_us, win)
     out = _Frames(cfg, w, h, source, win, T)
     from neuromap import memory
@@ -290,7 +290,7 @@ def preprocess(rec: Recording, cfg: ModelConfig, roi=None, *, progress=None) -> 
 
         W, H = rec.sensor_size
         memory.check(auto_bytes(rec.sensor_size), f"the automatic region of interest of a {W}x{H} sensor")
-        roi, pooling = auto_window(activity_map(rec.events, rec.sensor_size, int(round(cfg.dt * 1e6))),
+        roi, pooling = auto_window(activity_map(rec.events, rec.sensor_size, window_us(cfg.dt)),
                                    rec.sensor_size, cfg, what=what)
         cfg = cfg.replace(roi=roi, **pooling)   # (the model's own ROI need not fit the block chosen here)
     pre = preprocess_chunks(_array_chunks(rec.events), rec.sensor_size, cfg, roi, duration_us=rec.duration_us,
@@ -338,7 +338,7 @@ def preprocess_path(path, cfg: ModelConfig, roi=None, *, chunk_events: int = 1_0
 
     what = _auto_source(roi, cfg)
     roi = cfg.roi if roi is None else roi
-    win = int(round(cfg.dt * 1e6))
+    win = window_us(cfg.dt)
     pooling = {}
     if roi == "auto":
         from neuromap.frames.roi import ActivityAccumulator

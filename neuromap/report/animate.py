@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from neuromap.config import window_us
 from neuromap.errors import UserError
 
 #: legs from above, robot heading +x (image y up here): hip position (x, y) on a 2.5 x 1.5 body
@@ -117,7 +118,7 @@ def roi_preview(recording, roi, dt: float, n: int, pool: int) -> np.ndarray:
     from neuromap.events.io import open_stream
     from neuromap.frames.binning import FrameStream
 
-    win = int(round(dt * 1e6))
+    win = window_us(dt)
     with open_stream(recording) as st:
         fs = FrameStream(st.sensor_size, win, tuple(int(a) for a in roi), num_frames=n, pool=pool, pool_op="or")
         blocks = [f for chunk in st for _, f in fs.push(chunk)]

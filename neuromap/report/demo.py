@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from neuromap.config import window_us
 from neuromap.report import figures
 from neuromap.report.page import Report
 
@@ -34,7 +35,7 @@ def recording_stats(rec_path: Path, cfg, roi) -> dict:
 
     truth = load_truth(rec_path)
     pre = preprocess_path(rec_path, cfg, roi)
-    win = int(round(cfg.dt * 1e6))
+    win = window_us(cfg.dt)
     moving = np.zeros(pre.n_frames, dtype=bool)
     for m in truth.movements:
         moving[m["start_us"] // win: m["end_us"] // win + 1] = True

@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from neuromap.config import ModelConfig
+from neuromap.config import ModelConfig, window_us
 from neuromap.errors import UserError
 from neuromap.lava_net.runner import deadline_for, run_supervised
 from neuromap.snn.backend import SnnRun, as_frames, as_labels, as_trainable_weights, as_weights
@@ -496,7 +496,7 @@ def run_recording(rec, w: np.ndarray, cfg: ModelConfig, roi=None, *, andpool: st
     from neuromap.frames.binning import iter_frames, n_frames
     from neuromap.frames.roi import auto_roi, check_roi
 
-    win = int(round(cfg.dt * 1e6))
+    win = window_us(cfg.dt)
     roi = cfg.roi if roi is None else roi
     if roi == "auto":
         roi = auto_roi(rec.events, rec.sensor_size, size=cfg.roi_size, block=cfg.and_block, window_us=win)

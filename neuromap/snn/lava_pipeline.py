@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from neuromap.config import ModelConfig
+from neuromap.config import ModelConfig, window_us
 from neuromap.errors import ToolError, UserError
 from neuromap.lava_net.runner import deadline_for, run_supervised
 from neuromap.snn.backend import SnnRun, as_weights
@@ -250,7 +250,7 @@ class LavaPipeline:
         self.arithmetic = "fixed" if self.fixed else "float"
         self.rec = rec
         self.roi = check_roi(roi, rec.sensor_size, cfg.and_block)
-        self.win = int(round(cfg.dt * 1e6))
+        self.win = window_us(cfg.dt)
         self.T = n_frames(rec.duration_us, self.win)
         self.host_i10 = np.asarray(host_i10, bool).reshape(len(host_i10), -1)
         if len(self.host_i10) != self.T:

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from neuromap.config import window_us
 from neuromap.errors import UserError
 from neuromap.events.truth import MOVEMENT_DTYPE
 
@@ -46,7 +47,7 @@ class Labels:
 
 def frames_of(movements: np.ndarray, T: int, dt: float) -> np.ndarray:
     """(T,) true leg of each frame (0 outside every movement; later movements win overlaps)."""
-    win = int(round(dt * 1e6))
+    win = window_us(dt)
     truth = np.zeros(T, dtype=np.int8)
     for m in movements:
         # (a re-cut can start a movement before t = 0: a negative start would index from the end)
@@ -55,7 +56,7 @@ def frames_of(movements: np.ndarray, T: int, dt: float) -> np.ndarray:
 
 
 def _movements(runs, dt) -> np.ndarray:
-    win = int(round(dt * 1e6))
+    win = window_us(dt)
     return np.array([(leg, a * win, b * win + win - 1) for leg, a, b in runs], dtype=MOVEMENT_DTYPE)
 
 
@@ -131,7 +132,7 @@ def label_report(lab: Labels, lit: np.ndarray, dt: float, truth_movements=None) 
     for t in np.flatnonzero(lit):
         conf[(true[t] - 1) if true[t] else 6, lab.labels[t]] += 1
     sel = lit & (true > 0) & (lab.labels > 0)
-    win = int(round(dt * 1e6))
+    win = window_us(dt)
     right, unseen = [], []
     for m in truth_movements:
         a, b = max(int(m["start_us"] // win), 0), min(int(m["end_us"] // win) + 1, T)

@@ -12,6 +12,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from neuromap.config import window_us
+
 #: Default allowance after a movement ends, in seconds (3 frames of 40 ms).
 LATENCY_S = 0.12
 
@@ -47,7 +49,7 @@ class GaitScore:
 
 def movement_steps(movements: np.ndarray, dt: float) -> np.ndarray:
     """(M, 3) int: leg, first step, last step of each movement (MOVEMENT_DTYPE rows)."""
-    win = int(round(dt * 1e6))
+    win = window_us(dt)
     return np.column_stack([movements["leg"].astype(np.int64), movements["start_us"] // win,
                             movements["end_us"] // win]) if len(movements) else np.zeros((0, 3), np.int64)
 
