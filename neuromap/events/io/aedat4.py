@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import os
 import re
+import signal
 import struct
 from pathlib import Path
 
@@ -210,6 +211,10 @@ class StripeFeed:
                 finally:
                     os._exit(code)
             os.close(w)
+            try:        # a handle that cannot name another process once this one is reaped
+                self.pidfd = os.pidfd_open(self.pid)
+            except (AttributeError, OSError):
+                self.pidfd = None   # (already gone, or no pidfd here: then it is not signalled)
         finally:
             os.close(fd)
 
@@ -248,12 +253,15 @@ class StripeFeed:
         if self.r is not None:
             os.close(self.r)
             self.r = None
-        try:
-            os.kill(self.pid, 9)    # (done or blocked on a pipe nobody reads; reaped by SIGCHLD
-        except OSError:             # being ignored in the decoder process, or by waitpid)
-            pass
-        try:
-            os.waitpid(self.pid, 0)
+        if self.pidfd is not None:     # done, or blocked on a pipe nobody reads any more
+            try:
+                signal.pidfd_send_signal(self.pidfd, signal.SIGKILL)
+            except OSError:
+                pass
+            os.close(self.pidfd)
+            self.pidfd = None
+        try:    # (reaped by the kernel where the decoder process ignores SIGCHLD, as its zygote does)
+            os.waitpid(self.pid, os.WNOHANG)
         except ChildProcessError:
             pass
 
