@@ -214,9 +214,9 @@ def collect(run_dir: str | Path) -> Counters:
 def _model_meta(meta: dict, cfg, w, mdir: str) -> None:
     """Record the run's model in ``meta``: ``model_dir`` and ``loihi1_cannot_hold``
     (:func:`neuromap.energy.activity.loihi1_problems`: what of it Loihi 1 cannot hold; the energy's
-    mapping then says it does not fit, :mod:`neuromap.energy.derived`). A test run whose model has
-    no Loihi mapping also keeps its ``float_weights`` (n, N), the weights its synaptic ops and
-    connection sparsity are counted on (:mod:`neuromap.energy.metrics`)."""
+    mapping then says it does not fit, :mod:`neuromap.energy.derived`). (A test run whose model has
+    no Loihi mapping also keeps its ``float_weights`` (n, N), set by :func:`collect`: the weights
+    its synaptic ops and connection sparsity are counted on, :mod:`neuromap.energy.metrics`.)"""
     from neuromap.energy.activity import loihi1_problems
 
     meta["model_dir"] = str(mdir)

@@ -53,12 +53,6 @@ def _stored(path: Path):
 _LZ4_MAGIC = b"\x04\x22\x4d\x18"
 
 
-def _header_fields(path: Path):
-    """(compression, dataTablePosition) from the IOHeader, or None when it cannot be read."""
-    fields = _header(path)
-    return None if fields is None else fields[:2]
-
-
 def _header(path: Path):
     """(compression, dataTablePosition, header length, byte offset of dataTablePosition) from
     the IOHeader, or None when it cannot be read.
@@ -96,11 +90,11 @@ def _header(path: Path):
         return None
 
 
-def _check_complete(path: Path, size: int) -> None:
-    fields = _header_fields(path)
+def _check_complete(path: Path, size: int, fields) -> None:
+    """Refuse a file cut short; ``fields``: its :func:`_header` (None: unreadable, left to aedat)."""
     if fields is None:
         return
-    compression, table = fields
+    compression, table = fields[:2]
     if table <= 0:          # a recording that was never closed has no packet table
         return
     if size < table:
@@ -140,7 +134,7 @@ STRIPE_BYTES = 16 << 20
 STRIPE_MAX_PACKETS = 200_000
 
 
-def stripes(path: Path, size: int):
+def stripes(path: Path, size: int, fields=()):
     """How two decoder processes split ``path``: ``{"header": [header length, offset of its
     dataTablePosition], "stripes": [[start byte, end byte, packets], ...]}``, consecutive groups
     of whole packets of at least :data:`STRIPE_BYTES` from the header to the packet table; or None
@@ -155,7 +149,8 @@ def stripes(path: Path, size: int):
     decoder fed (through a pipe, :class:`StripeFeed`) the header and every other stripe
     decodes exactly those packets, and the parent takes the two decoders' stripes in turn
     (:func:`neuromap.events.io._striped.striped`). Measurements: benchmarks/README.md."""
-    fields = _header(path)
+    if fields == ():    # (not given: read here; open_aedat4 passes the header it already read)
+        fields = _header(path)
     if fields is None or size < 2 * STRIPE_BYTES:
         return None
     _, table, hlen, field = fields
@@ -270,8 +265,9 @@ def open_aedat4(path: Path) -> Source:
     size = path.stat().st_size
     if size < len(MAGIC) + 4:
         raise UserError(f"{path}: truncated AEDAT4 file ({size} bytes)")
-    _check_complete(path, size)
-    plan = stripes(path, size)
+    fields = _header(path)
+    _check_complete(path, size, fields)
+    plan = stripes(path, size, fields)
     if plan is not None:
         gen = _striped.striped("aedat4", path, DEFAULT_CHUNK_EVENTS, plan, source=str(path), label="AEDAT4")
     else:
