@@ -29,7 +29,7 @@ from typing import Callable, Iterator, Optional
 
 #: Packages whose versions provenance.json records (those installed).
 PROVENANCE_PACKAGES = ("numpy", "scipy", "pandas", "numba", "h5py", "pyarrow", "brian2", "lava-nc", "nir",
-                       "sanafe", "matplotlib", "aedat", "expelliarmus", "evt3", "dv-processing")
+                       "sanafe", "matplotlib", "aedat", "expelliarmus", "dv-processing")
 
 
 def existing_ancestor(path: str | os.PathLike) -> Path:

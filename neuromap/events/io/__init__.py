@@ -12,18 +12,20 @@ hdf5        .h5 .hdf5 .hdf         h5py (sandboxed): ``events/   / h5py (plain  
                                    {t,x,y,p}`` or ``CD/events``    or Metavision)
 aedat4      .aedat4                ``aedat`` (sandboxed)         / dv-processing   stream info
 dat         .dat                   ``expelliarmus`` (sandboxed)  / expelliarmus    ``% Width/Height``
-raw         .raw  (EVT2, EVT3)     EVT2: ``expelliarmus``,       / expelliarmus    ``% geometry`` /
-                                   EVT3: ``evt3`` (sandboxed)      (EVT2 only)     ``% format``
+raw         .raw  (EVT2, EVT3)     EVT2: ``expelliarmus``        / expelliarmus    ``% geometry`` /
+                                   (sandboxed); EVT3: numba        (EVT2 only)     ``% format``
+                                   kernel (neuromap's own)
 ==========  =====================  ==============================================  ===========
 
 The extension picks the format and the file's own header confirms it (magic bytes, header lines,
 HDF5 layout); a file whose header says it is something else is refused with a message naming what
-it looks like. The native decoders (``aedat``, ``expelliarmus``, ``evt3``, and HDF5 under h5py)
+it looks like. The native decoders (``aedat``, ``expelliarmus``, and HDF5 under h5py)
 abort the interpreter or loop forever on some damaged files, so they run in a disposable child
 process (:mod:`neuromap.events.io._sandbox`), which hands the events over in shared memory (HDF5
 and expelliarmus decode straight into it, and a full chunk of expelliarmus' records, which have
 EVENT_DTYPE's layout, is checked in place and yielded as it lies: :mod:`neuromap.events.io._lend`);
-numpy (npz) and the CSV readers run in process. neuromap's own writers store
+numpy (npz), the CSV readers and neuromap's EVT 3.0 kernel (:mod:`neuromap.events.io._evt3_kernel`)
+run in process. neuromap's own writers store
 the event count in the file (header line, stream attribute, CSV comment), so that a file cut at a
 record boundary is reported as truncated; for other files such a cut cannot be seen.
 

@@ -72,6 +72,17 @@ class Batch:
         return ref
 
 
+def checked_batch(rows: np.ndarray, W: int, H: int, max_gap=None) -> Batch:
+    """An EVENT_DTYPE array of neuromap's own (not a decoder's slot) that its reader checked while
+    decoding it, as :func:`check_batch` would (t sorted with steps below ``max_gap``, x < W,
+    y < H, p in {0, 1}), handed on as a checked, lendable batch: the registry then looks only at
+    its first and last timestamps. (neuromap's numba decoders: :mod:`~neuromap.events.io._evt2_kernel`,
+    :mod:`~neuromap.events.io._evt3_kernel`.)"""
+    b = Batch(rows, EVENT_DTYPE, EVENT_DTYPE.names)
+    b.can_lend, b.checked = True, (int(W), int(H), int(max_gap or 0))
+    return b
+
+
 _KERNEL = []   # [kernel or None], compiled on first use
 
 

@@ -22,7 +22,7 @@ the parent packs them into EVENT_DTYPE and validates them in one pass straight o
 for records that already have EVENT_DTYPE's layout, checks them in place and lends the slot itself
 as the chunk, acknowledging it only once that chunk is gone, while the worker decodes the next
 batch into another slot; expelliarmus' C decoder and HDF5
-write straight into the slot, aedat's records and evt3's columns are copied in, each batch to its
+write straight into the slot, aedat's records are copied in, each batch to its
 place in the slot, never joined first), ``b"S"`` (EVENT_DTYPE
 events in a slot),
 ``b"C"`` + raw EVENT_DTYPE bytes, or ``b"J"`` + json
@@ -49,10 +49,6 @@ try:
 except Exception:  # pragma: no cover
     _Wizard = None
 try:
-    import evt3 as _evt3
-except Exception:  # pragma: no cover
-    _evt3 = None
-try:
     import h5py as _h5py  # noqa: F401  (preloaded for neuromap.io.hdf5's decoder side)
 except Exception:  # pragma: no cover
     _h5py = None
@@ -68,7 +64,7 @@ EXPELLIARMUS_BUFFER = 1 << 16
 #: (``posix_fadvise(WILLNEED)``, page cache only), so that a file not in the cache is read from
 #: disk while the events before it are decoded instead of 1 MB at a time in between (measured on
 #: cold 20 M-event files under load: the decoder process blocked 0.47 / 0.60 ms per million
-#: events for DAT / EVT2 with it, 0.65 / 1.38 without; for evt3's reader no difference).
+#: events for DAT / EVT2 with it, 0.65 / 1.38 without).
 READ_AHEAD_BYTES = 32 << 20
 
 
@@ -748,19 +744,6 @@ def _selftest(kind: str):
     return decode
 
 
-def _decode_evt3(path: str, chunk: int):
-    """EVT 3.0 with the ``evt3`` package (Rust; matches Prophesee's OpenEB decoder). expelliarmus
-    1.1's EVT3 reader adds 4096 us whenever an EVT_TIME_LOW is smaller than the previous one even
-    after a new EVT_TIME_HIGH, which is what a sensor sends at every 4096-us step, so it is not
-    used for EVT3 (measured: tests/test_io.py::test_evt3_reader_handles_long_gaps_and_time_wrap)."""
-    if _evt3 is None:
-        raise RuntimeError("reading EVT 3.0 needs the 'evt3' package (pip install evt3)")
-    batch_bytes = max(1 << 16, min(64 << 20, int(chunk) * 2))
-    for b in _evt3.decode_file_batches(path, batch_bytes=batch_bytes):
-        if len(b):
-            yield (np.asarray(b.t), np.asarray(b.x), np.asarray(b.y), np.asarray(b.p))
-
-
 def _decode_hdf5(path: str, chunk: int, slots=None):
     from neuromap.events.io import hdf5
 
@@ -779,5 +762,4 @@ _DECODERS = {
     "aedat4": _decode_aedat4,
     "dat": _decode_prophesee("dat"),
     "evt2": _decode_prophesee("evt2"),
-    "evt3": _decode_evt3,
 }

@@ -1,9 +1,11 @@
-"""Prophesee recordings: ``.dat`` (CD events, 8 bytes each) and ``.raw`` (EVT 2.0 / EVT 3.0),
-decoded in a sandboxed child process (see :mod:`neuromap.events.io._worker`): DAT and EVT 2.0 by
-``expelliarmus``, EVT 3.0 by the ``evt3`` package. (expelliarmus 1.1 misreads EVT 3.0 as a sensor
-writes it: it counts a time-low overflow whenever EVT_TIME_LOW decreases, even right after a new
-EVT_TIME_HIGH, adding 4096 us at each such step; ``evt3`` follows Prophesee's decoder and reads
-the same test file right.)
+"""Prophesee recordings: ``.dat`` (CD events, 8 bytes each) and ``.raw`` (EVT 2.0 / EVT 3.0).
+DAT and EVT 2.0 are decoded by ``expelliarmus`` in a sandboxed child process (see
+:mod:`neuromap.events.io._worker`), EVT 3.0 by neuromap's numba kernel in this process
+(:mod:`neuromap.events.io._evt3_kernel`: Prophesee's decoder, checked against the ``evt3``
+package, at 1.8-1.9x its speed). (expelliarmus 1.1 misreads EVT 3.0 as a sensor writes it: it
+counts a time-low overflow whenever EVT_TIME_LOW decreases, even right after a new
+EVT_TIME_HIGH, adding 4096 us at each such step; Prophesee's decoder reads the same test file
+right.)
 
 Both start with text header lines beginning with ``%``; neuromap reads those itself to confirm the
 format, pick the RAW encoding (``% evt 2.0`` / ``% evt 3.0`` / ``% format EVT3;...``), and take the
@@ -34,7 +36,7 @@ from pathlib import Path
 from neuromap.errors import UserError
 from neuromap.events import CELEX5_SENSOR, Recording
 from neuromap.events.io import Format, Source, register
-from neuromap.events.io import _sandbox, _striped, cameras
+from neuromap.events.io import _evt3_kernel, _sandbox, _striped, cameras
 
 HEADER_LIMIT = 1 << 16
 _ENCODINGS = {"2.0": "evt2", "3.0": "evt3", "evt2": "evt2", "evt3": "evt3", "2": "evt2", "3": "evt3"}
@@ -160,7 +162,10 @@ def _open(path: Path, raw: bool) -> Source:
     words = (nbody - 2) // 8 if enc == "dat" else nbody // 4     # EVT 2.0: an upper bound of the events
 
     def chunks(n: int):
-        size = _striped.stripe_events(n, words, path) if enc in ("dat", "evt2") else None
+        if enc == "evt3":        # neuromap's own kernel, in this process (_evt3_kernel says why)
+            yield from _evt3_kernel.chunks(path, body, n, lambda: src.sensor_size)
+            return
+        size = _striped.stripe_events(n, words, path) if enc == "dat" or enc == "evt2" else None
         if size is None:
             gen = _sandbox.stream(enc, path, n, source=str(path), label=label)
         else:   # a large file: two decoders side by side
