@@ -1059,10 +1059,11 @@ def _lent(chunk: np.ndarray) -> bool:
     return chunk.base is not None and chunk.base.dtype == np.uint8 and not chunk.base.flags.owndata
 
 
-@pytest.mark.parametrize("ext", (".dat", ".raw"))
-def test_dat_evt2_chunks_are_lent_from_shared_memory_and_stay_valid(tmp_path, ext):
-    """Full chunks of DAT and EVT2 (expelliarmus' records, EVENT_DTYPE's layout) are the decoder's
-    shared memory itself, checked in place. A slot goes back to the decoder only once nobody holds
+@pytest.mark.parametrize("ext", (".dat",))
+def test_dat_chunks_are_lent_from_shared_memory_and_stay_valid(tmp_path, ext):
+    """Full chunks of DAT (expelliarmus' records, EVENT_DTYPE's layout) are the decoder's
+    shared memory itself, checked in place. (EVT2 is decoded in this process:
+    tests/test_io_evt2_kernel.py.) A slot goes back to the decoder only once nobody holds
     the chunk: chunks kept while the same worker decodes other files, or after the stream was
     abandoned (its worker killed), keep their events."""
     ev = _events(12_000, t_max=10_000_000)
@@ -1094,7 +1095,8 @@ def test_dat_evt2_chunks_are_lent_from_shared_memory_and_stay_valid(tmp_path, ex
 @pytest.mark.parametrize("enc,ext", (("dat", ".dat"), ("evt2", ".raw")))
 def test_lent_chunks_are_refused_as_the_packed_ones_are(tmp_path, monkeypatch, enc, ext):
     """A full batch that fails the in-place check goes down the packing path, which names the
-    event: the same messages with and without lending."""
+    event: the same messages with and without lending (DAT), with and without the kernel's check
+    (EVT2, neuromap's own decoder)."""
     ev = _records(_events(4000, t_max=1_000_000))
     cases = [("x", 2500, 64, "event 2500 at (x=64"), ("y", 3999, 48, "outside the 64x48 sensor"),
              ("t", 1200, 5, "not time-sorted" if enc == "dat" else "decrease at event 1200"),
@@ -1112,7 +1114,7 @@ def test_lent_chunks_are_refused_as_the_packed_ones_are(tmp_path, monkeypatch, e
         assert needle in got, (field, got)
     good = _native(tmp_path, enc, ev, f"good{ext}")
     chunks = list(io.iter_chunks(good, 1000, t0="first"))       # the shift is taken off in place
-    assert all(_lent(c) for c in chunks[:2])
+    assert all(_lent(c) for c in chunks[:2]) or enc == "evt2"   # (EVT2: chunks of this process)
     np.testing.assert_array_equal(np.concatenate(chunks)["t"], ev["t"] - ev["t"][0])
 
 
@@ -1170,9 +1172,9 @@ def _mutants(tmp_path, good: bytes, body: int, ext: str, rng, k: int = 30):
         yield f
 
 
-@pytest.mark.parametrize("ext", (".dat", ".raw"))
+@pytest.mark.parametrize("ext", (".dat",))
 def test_damaged_files_read_the_same_with_and_without_lending(tmp_path, monkeypatch, ext):
-    """Random byte mutations of a DAT / EVT2 file read at 500-event chunks (every full batch a
+    """Random byte mutations of a DAT file (EVT2's: tests/test_io_evt2_kernel.py) read at 500-event chunks (every full batch a
     lending candidate): the same events, or the same error, as with lending turned off."""
     ev = _events(5000, t_max=1_000_000)
     good = _write(tmp_path, Recording(ev, SENSOR, None), ext).read_bytes()
@@ -1244,55 +1246,6 @@ def _same(got, want) -> None:
         np.testing.assert_array_equal(got, want)
 
 
-def _evt2_file(path, t, x, y, p, extra=(), sensor=SENSOR):
-    """An EVT 2.0 file written word by word: a TIME_HIGH word whenever t >> 6 changes, then the CD
-    word; ``extra`` (index, word) pairs are put in before the index-th word."""
-    words, th = [], None
-    for ti, xi, yi, pi in zip(t.tolist(), x.tolist(), y.tolist(), p.tolist()):
-        if ti >> 6 != th:
-            th = ti >> 6
-            words.append(0x80000000 | (th & 0xFFFFFFF))
-        words.append((pi << 28) | ((ti & 63) << 22) | (xi << 11) | yi)
-    for i, w in sorted(extra, reverse=True):
-        words.insert(min(i, len(words)), w)
-    W, H = sensor
-    path.write_bytes(f"% evt 2.0\n% geometry {W}x{H}\n% end\n".encode() + np.asarray(words, "<u4").tobytes())
-    return path
-
-
-@settings(max_examples=40, deadline=None)
-@given(st.data())
-def test_striped_evt2_reads_what_one_decoder_reads(tmp_path_factory, data):
-    """Two decoders each stepping over the other's stripes (counting its event words, keeping its
-    last TIME_HIGH) read the same events, or fail with the same error, as one decoder: dense bursts
-    that leave stripes without a TIME_HIGH word, trigger/other/continued words anywhere (at stripe
-    ends too), files that end at a stripe's end, and words expelliarmus refuses."""
-    tmp = tmp_path_factory.mktemp("striped")
-    n = data.draw(st.sampled_from([2000, 3000, 4000, 2001, 3999, 6000]) | st.integers(2000, 6000))
-    rng = np.random.default_rng(data.draw(st.integers(0, 2 ** 32 - 1)))
-    steps = rng.choice(np.array([0, 1, 7, 64, 300, 5000]), n, p=data.draw(st.sampled_from([
-        [0.9, 0.1, 0, 0, 0, 0], [0.3, 0.3, 0.2, 0.1, 0.05, 0.05], [0, 0, 0, 0.5, 0.5, 0]])))
-    t = np.cumsum(steps) + int(data.draw(st.integers(0, 1000)))
-    x, y, p = rng.integers(0, SENSOR[0], n), rng.integers(0, SENSOR[1], n), rng.integers(0, 2, n)
-    k = data.draw(st.integers(0, 20))
-    kinds = [0xA, 0xE, 0xF] + ([0x2, 0x5, 0x9, 0xC] if data.draw(st.booleans()) else [])
-    extra = [(int(i), (int(rng.choice(kinds)) << 28) | int(rng.integers(0, 1 << 28)))
-             for i in rng.integers(1, n + n // 60 + 2, k)]
-    f = _evt2_file(tmp / "f.raw", t, x, y, p, extra)
-    with pytest.MonkeyPatch.context() as m:
-        m.setattr(_striped, "STRIPE_MIN_EVENTS", 0)
-        striped = []
-        real = _striped.striped
-        m.setattr(_striped, "striped", lambda *a, **kw: striped.append(1) or real(*a, **kw))
-        got = _outcome(f)
-    assert striped                       # (more than two stripes' worth of words: striped)
-    want = _one_decoder(f)
-    _same(got, want)
-    if not any(w >> 28 in (0x2, 0x5, 0x9, 0xC) for _, w in extra):
-        assert not isinstance(want, str), want
-        np.testing.assert_array_equal(want["t"], t)
-
-
 def test_striped_dat_carries_the_32_bit_wraps(tmp_path, small_stripes):
     """DAT stores 32-bit timestamps; a decoder starting a stripe does not know how many wraps came
     before it, and the parent adds them: timestamps right across 2**32 k at a stripe boundary
@@ -1309,9 +1262,9 @@ def test_striped_dat_carries_the_32_bit_wraps(tmp_path, small_stripes):
     _same(got, _one_decoder(f, 500))
 
 
-@pytest.mark.parametrize("ext", (".dat", ".raw"))
+@pytest.mark.parametrize("ext", (".dat",))
 def test_damaged_files_read_the_same_striped(tmp_path, small_stripes, ext):
-    """Random byte mutations of a DAT / EVT2 file decoded in 1000-event stripes by two decoders:
+    """Random byte mutations of a DAT file decoded in 1000-event stripes by two decoders:
     the same events, or the same error, as one decoder gives."""
     ev = _events(6500, t_max=2_000_000)
     good = _write(tmp_path, Recording(ev, SENSOR, None), ext).read_bytes()
@@ -1325,7 +1278,7 @@ def test_damaged_files_read_the_same_striped(tmp_path, small_stripes, ext):
     assert len(small_stripes) == 30 and 0 < failed < 30
 
 
-@pytest.mark.parametrize("ext", (".dat", ".raw"))
+@pytest.mark.parametrize("ext", (".dat",))
 def test_striped_chunks_kept_abandoned_and_refused(tmp_path, small_stripes, ext):
     """A striped read lends chunks from both decoders' memory: chunks kept by the consumer keep
     their events while the same decoders read other files; a striped stream abandoned half-way

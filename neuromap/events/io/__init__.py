@@ -12,9 +12,8 @@ hdf5        .h5 .hdf5 .hdf         h5py (sandboxed): ``events/   / h5py (plain  
                                    {t,x,y,p}`` or ``CD/events``    or Metavision)
 aedat4      .aedat4                ``aedat`` (sandboxed)         / dv-processing   stream info
 dat         .dat                   ``expelliarmus`` (sandboxed)  / expelliarmus    ``% Width/Height``
-raw         .raw  (EVT2, EVT3)     EVT2: ``expelliarmus``        / expelliarmus    ``% geometry`` /
-                                   (sandboxed); EVT3: numba        (EVT2 only)     ``% format``
-                                   kernel (neuromap's own)
+raw         .raw  (EVT2, EVT3)     numba kernels (neuromap's     / expelliarmus    ``% geometry`` /
+                                   own, in process)                (EVT2 only)     ``% format``
 ==========  =====================  ==============================================  ===========
 
 The extension picks the format and the file's own header confirms it (magic bytes, header lines,
@@ -24,8 +23,8 @@ abort the interpreter or loop forever on some damaged files, so they run in a di
 process (:mod:`neuromap.events.io._sandbox`), which hands the events over in shared memory (HDF5
 and expelliarmus decode straight into it, and a full chunk of expelliarmus' records, which have
 EVENT_DTYPE's layout, is checked in place and yielded as it lies: :mod:`neuromap.events.io._lend`);
-numpy (npz), the CSV readers and neuromap's EVT 3.0 kernel (:mod:`neuromap.events.io._evt3_kernel`)
-run in process. neuromap's own writers store
+numpy (npz), the CSV readers and neuromap's EVT 2.0 and EVT 3.0 kernels
+(:mod:`neuromap.events.io._evt2_kernel`, :mod:`~neuromap.events.io._evt3_kernel`) run in process. neuromap's own writers store
 the event count in the file (header line, stream attribute, CSV comment), so that a file cut at a
 record boundary is reported as truncated; for other files such a cut cannot be seen.
 
@@ -575,7 +574,8 @@ class ChunkPool:
     :data:`KEEP` chunks it handed out whose only remaining reference is the pool's own (the caller
     dropped it, and every view of it: CPython's reference count says so), else a new array. A
     caller that keeps its chunks (:func:`read_recording`) gets a new array every time. Used for
-    the chunks the registry packs columns into and those the CSV parser fills."""
+    the chunks the registry packs columns into and those the CSV parser and the EVT 2.0 / 3.0
+    kernels fill (``KEEP`` may be set per pool: the EVT 2.0 reader takes a block's chunks at once)."""
 
     KEEP = 3
 

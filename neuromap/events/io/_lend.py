@@ -1,6 +1,6 @@
 """Decoded records handed on as EVENT_DTYPE chunks where they lie, in a decoder's shared memory.
 
-expelliarmus' C decoder (Prophesee DAT and EVT 2.0) writes its ``event_t`` records (t int64, x and
+expelliarmus' C decoder (Prophesee DAT) writes its ``event_t`` records (t int64, x and
 y int16, p uint8; 16 bytes, C-aligned) straight into a shared-memory slot of the decoder process
 (:mod:`neuromap.events.io._sandbox`). EVENT_DTYPE has the same layout, so a batch that fills one
 output chunk needs no copy into it: the registry checks the records in place (:func:`check_in_place`)

@@ -1,4 +1,4 @@
-r"""Decoding one Prophesee DAT or EVT 2.0 file with two decoder processes at once, in stripes.
+r"""Decoding one Prophesee DAT file with two decoder processes at once, in stripes.
 
 expelliarmus decodes on one core. A file of at least two stripes (two chunks each) that is in the
 page cache is decoded by two workers of :mod:`neuromap.events.io._sandbox` side by side: worker
@@ -148,41 +148,30 @@ def _times(item) -> Optional[np.ndarray]:
 
 
 # ------------------------------------------------------------------------- the worker's side
-#: Words scanned at a time when a decoder steps over another decoder's stripe (EVT 2.0).
-SCAN_WORDS = 1 << 18
-
-
 def decode_stripes(encoding: str, read, rec, cargo, fpath, fd, batches, first: int, step: int, size: int,
                    check=None):
-    r"""Decode stripes ``first``, ``first + step``, ... of the file, each ``size`` events (the last
-    one shorter), and step over the others' stripes: ``step`` decoder processes, each given another
-    ``first``, decode one file side by side (the parent takes their stripes in turn,
+    r"""Decode stripes ``first``, ``first + step``, ... of a DAT file, each ``size`` events (the
+    last one shorter), and step over the others' stripes: ``step`` decoder processes, each given
+    another ``first``, decode one file side by side (the parent takes their stripes in turn,
     :func:`striped`). ``batches(k)`` decodes k events from ``cargo``'s position into the slots.
     Yields each stripe's batches, then ``{"stripe": j}``; returns at the end of the file.
 
     A stripe starts where expelliarmus' sequential decoding would have its ``(j * size)``-th event
     and with its state there, so the batches are the ones it decodes (``size`` is a multiple of
-    the batch size), errors included:
-
-    * DAT: events are 8-byte words, so stripe :math:`j` starts at byte
-      :math:`b_0 + 8 j \cdot \mathrm{size}`, with ``last_t`` = the low 32 bits of the word before;
-      the count of 32-bit wraps of t before it is not known here, so t is decoded from zero wraps
-      and the parent adds :math:`2^{32} \lfloor t_{\mathrm{prev}} / 2^{32} \rfloor`, with
-      :math:`t_{\mathrm{prev}}` the previous stripe's last timestamp (what expelliarmus' wrap
-      count is at that event).
-    * EVT 2.0: words are events (types 0, 1), TIME_HIGH (8) or other words (no event), so the
-      start of stripe :math:`j + 1` is the word after the ``size``-th event word of stripe
-      :math:`j`, found by counting event words (``w < 2**28 * 2``) in the stripe stepped over; its
-      ``time_high`` is the last TIME_HIGH word before that point (or the one in force at the
-      stripe's start). A stepped-over stripe with a word expelliarmus refuses is not looked at
-      more closely: its own decoder stops there with the error, and the parent never takes the
-      stripes after it.
+    the batch size), errors included: events are 8-byte words, so stripe :math:`j` starts at byte
+    :math:`b_0 + 8 j \cdot \mathrm{size}`, with ``last_t`` = the low 32 bits of the word before;
+    the count of 32-bit wraps of t before it is not known here, so t is decoded from zero wraps
+    and the parent adds :math:`2^{32} \lfloor t_{\mathrm{prev}} / 2^{32} \rfloor`, with
+    :math:`t_{\mathrm{prev}}` the previous stripe's last timestamp (what expelliarmus' wrap count
+    is at that event). (EVT 2.0 is decoded in neuromap's process: :mod:`neuromap.events.io._evt2_kernel`.)
 
     ``check``: run on each batch before it is handed over
     (:func:`neuromap.events.io._worker._batch_check`).
     """
     import ctypes
 
+    if encoding != "dat":
+        raise ValueError(f"internal: {encoding} is not decoded in stripes")
     info = cargo.events_info
     info.start_byte, info.dim = 0, 0      # a call for 0 events: skips the header, as expelliarmus does
     status = read(fpath, np.empty(1, rec), ctypes.byref(cargo), ctypes.c_size_t(1))
@@ -192,20 +181,13 @@ def decode_stripes(encoding: str, read, rec, cargo, fpath, fd, batches, first: i
         raise ValueError("cannot open the file to decode it in stripes")
     pos = int(info.start_byte)
     end = os.fstat(fd).st_size
-    dat = encoding == "dat"
-    word = 8 if dat else 4
-    end = pos + (end - pos) // word * word
-    time_high = 0
-    buf = np.empty(SCAN_WORDS, dtype="<u4")
+    end = pos + (end - pos) // 8 * 8
     j = 0
     while pos < end:
         if j % step == first:
             info.start_byte, info.finished = pos, 0
-            if dat:
-                prev = os.pread(fd, 8, pos - 8) if j else b"\0" * 8
-                cargo.last_t, cargo.time_ovfs = int.from_bytes(prev[:4], "little"), 0
-            else:
-                cargo.last_t, cargo.time_high = 0, time_high
+            prev = os.pread(fd, 8, pos - 8) if j else b"\0" * 8
+            cargo.last_t, cargo.time_ovfs = int.from_bytes(prev[:4], "little"), 0
             n = 0
             for b in batches(size):
                 n += b.n
@@ -216,51 +198,6 @@ def decode_stripes(encoding: str, read, rec, cargo, fpath, fd, batches, first: i
             if n < size:
                 return
             pos = int(info.start_byte)
-            if not dat:
-                time_high = int(cargo.time_high)
-        elif dat:
-            pos += 8 * size
         else:
-            pos, time_high = _step_over(fd, buf, pos, end, size, time_high)
-            if pos is None:
-                return
+            pos += 8 * size
         j += 1
-
-
-def _step_over(fd, buf: np.ndarray, pos: int, end: int, size: int, time_high: int):
-    """EVT 2.0: ``(byte after the size-th event word from pos, time_high in force there)``, or
-    ``(None, None)`` when the file has fewer than ``size`` events after ``pos``."""
-    start, need = pos, size
-    is_ev = np.empty(len(buf), dtype=bool)
-    lim = np.uint32(2 << 28)
-    while pos < end:
-        k = min(len(buf), (end - pos) // 4)
-        got = os.preadv(fd, [memoryview(buf[:k]).cast("B")], pos) // 4
-        if got <= 0:
-            return None, None
-        words = buf[:got]
-        ev = np.less(words, lim, out=is_ev[:got])
-        c = int(np.count_nonzero(ev))
-        if c < need:
-            need -= c
-            pos += 4 * got
-            continue
-        i = int(np.flatnonzero(ev)[need - 1]) + 1      # words of this block up to the size-th event
-        stop = pos + 4 * i
-        return stop, _time_high_before(fd, buf, start, stop, time_high)
-    return None, None
-
-
-def _time_high_before(fd, buf: np.ndarray, start: int, stop: int, time_high: int) -> int:
-    """The last EVT 2.0 TIME_HIGH value in bytes [start, stop), else ``time_high``."""
-    hi = stop
-    while hi > start:
-        lo = max(start, hi - 4 * len(buf))
-        k = (hi - lo) // 4
-        got = os.preadv(fd, [memoryview(buf[:k]).cast("B")], lo) // 4
-        words = buf[:got]
-        th = np.flatnonzero((words >> np.uint32(28)) == np.uint32(0x8))
-        if th.size:
-            return int(words[th[-1]] & np.uint32(0xFFFFFFF))
-        hi = lo
-    return time_high

@@ -761,5 +761,4 @@ _DECODERS = {
     "selftest-ok": _selftest("ok"),
     "aedat4": _decode_aedat4,
     "dat": _decode_prophesee("dat"),
-    "evt2": _decode_prophesee("evt2"),
 }

@@ -1,8 +1,9 @@
 """Prophesee recordings: ``.dat`` (CD events, 8 bytes each) and ``.raw`` (EVT 2.0 / EVT 3.0).
-DAT and EVT 2.0 are decoded by ``expelliarmus`` in a sandboxed child process (see
-:mod:`neuromap.events.io._worker`), EVT 3.0 by neuromap's numba kernel in this process
-(:mod:`neuromap.events.io._evt3_kernel`: Prophesee's decoder, checked against the ``evt3``
-package, at 1.8-1.9x its speed). (expelliarmus 1.1 misreads EVT 3.0 as a sensor writes it: it
+DAT is decoded by ``expelliarmus`` in a sandboxed child process (see
+:mod:`neuromap.events.io._worker`); EVT 2.0 and EVT 3.0 by neuromap's numba kernels in this
+process (:mod:`neuromap.events.io._evt2_kernel`: expelliarmus' decoder restated, on two cores;
+:mod:`neuromap.events.io._evt3_kernel`: Prophesee's decoder as the ``evt3`` package restates it;
+each checked against that library on random word streams). (expelliarmus 1.1 misreads EVT 3.0 as a sensor writes it: it
 counts a time-low overflow whenever EVT_TIME_LOW decreases, even right after a new
 EVT_TIME_HIGH, adding 4096 us at each such step; Prophesee's decoder reads the same test file
 right.)
@@ -36,7 +37,7 @@ from pathlib import Path
 from neuromap.errors import UserError
 from neuromap.events import CELEX5_SENSOR, Recording
 from neuromap.events.io import Format, Source, register
-from neuromap.events.io import _evt3_kernel, _sandbox, _striped, cameras
+from neuromap.events.io import _evt2_kernel, _evt3_kernel, _sandbox, _striped, cameras
 
 HEADER_LIMIT = 1 << 16
 _ENCODINGS = {"2.0": "evt2", "3.0": "evt3", "evt2": "evt2", "evt3": "evt3", "2": "evt2", "3": "evt3"}
@@ -162,10 +163,11 @@ def _open(path: Path, raw: bool) -> Source:
     words = (nbody - 2) // 8 if enc == "dat" else nbody // 4     # EVT 2.0: an upper bound of the events
 
     def chunks(n: int):
-        if enc == "evt3":        # neuromap's own kernel, in this process (_evt3_kernel says why)
-            yield from _evt3_kernel.chunks(path, body, n, lambda: src.sensor_size)
+        if enc != "dat":     # neuromap's own kernels, in this process (_evt2_kernel, _evt3_kernel say why)
+            kernel = _evt2_kernel if enc == "evt2" else _evt3_kernel
+            yield from kernel.chunks(path, body, n, lambda: src.sensor_size)
             return
-        size = _striped.stripe_events(n, words, path) if enc == "dat" or enc == "evt2" else None
+        size = _striped.stripe_events(n, words, path)
         if size is None:
             gen = _sandbox.stream(enc, path, n, source=str(path), label=label)
         else:   # a large file: two decoders side by side

@@ -1,0 +1,256 @@
+r"""Prophesee EVT 2.0 decoded by a numba kernel in neuromap's own process, on two cores.
+
+EVT 2.0 is a stream of little-endian 32-bit words :math:`w`, the type :math:`w \gg 28` in the top
+four bits, with the time high :math:`h` (initially 0) as the decoder's only state:
+
+.. math::
+
+    \begin{aligned}
+    \texttt{0x0 CD\_OFF / 0x1 CD\_ON}:&\ \text{event } \big(t = 64 h + (w \gg 22 \bmod 2^6),\
+        x = w \gg 11 \bmod 2^{11},\ y = w \bmod 2^{11},\ p = w \gg 28\big) \\
+    \texttt{0x8 EVT\_TIME\_HIGH}:&\ h = w \bmod 2^{28} \\
+    \texttt{0xA EXT\_TRIGGER, 0xE OTHERS, 0xF CONTINUED}:&\ \text{skipped}
+    \end{aligned}
+
+and any other type is an error (the file is damaged). That is expelliarmus 1.1's ``read_evt2``
+(its C source, word for word); the tests decode random word streams with both and require the same
+events and the same refusals (``tests/test_io_evt2_kernel.py``).
+
+Why not expelliarmus in the sandboxed decoder process (as DAT still is): it decodes on one core at
+about the speed of this kernel (2.2-2.8 ns a word on this project's 2-core machine), and on top of
+it neuromap checked every record and, to use both cores, had two decoder processes each scan the
+other's stripes: 1.8-2.3x expelliarmus' CPU time, within 1.25x of its wall time only while
+nothing else ran (benchmarks/README.md). Here each block of the file is decoded in two halves at
+once (the second half starts with the last time high before it, found by a backward scan: one
+word in 64 of a sensor's stream is one), the first half straight into the output chunks and the
+second into a scratch array copied after it, and the kernel checks the records while it writes
+them. No foreign code runs: the kernel reads only its block's words and writes at most one record
+per word into arrays sized for that, so there is nothing to isolate.
+"""
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import Iterator, Union
+
+import numpy as np
+
+from neuromap.errors import UserError
+from neuromap.events import EVENT_DTYPE, copy_events
+from neuromap.events.io._lend import Batch, checked_batch
+
+#: Bytes read per block (whole words), read ahead with ``posix_fadvise(WILLNEED)``.
+BLOCK_BYTES = 16 << 20
+#: Blocks of at least this many words are decoded in two halves at once (on two or more cores).
+SPLIT_MIN_WORDS = 1 << 16
+
+#: The decoder's state (an int64 array): the time high, then the check since the chunk began:
+#: the last t, the largest x and y, the largest step back in time (0: none).
+TIME_HIGH, LAST_T, MAX_X, MAX_Y, MAX_DROP = range(5)
+#: status codes the kernel returns
+OK, BAD_WORD = 0, 2
+
+_KERNEL: list = []
+
+
+def kernel():
+    """The numba kernels ``(decode, count)``: ``decode(words, pos, end, out, fill, stop, state)
+    -> (pos, fill, status)`` decodes ``words[pos:end]`` into ``out`` (EVENT_DTYPE records read as
+    int64 pairs: t, then x | y << 16 | p << 32) from record ``fill`` until record ``stop`` is
+    reached or the words end (status OK), or up to a word of no EVT 2.0 type (status BAD_WORD,
+    ``pos`` its index), the state's check following the records it writes; ``count(words, lo,
+    hi)`` is the number of event words (types 0, 1) in ``words[lo:hi]``."""
+    if not _KERNEL:
+        import numba as nb
+
+        @nb.njit(cache=True, nogil=True, boundscheck=False)
+        def decode_from(words, out, fill, stop, st):  # pragma: no cover - compiled
+            # (a loop over range(len) from 0: numba then leaves out the negative-index checks,
+            # 10 % faster than a while loop from pos)
+            th, last, mx, my, drop = st[0], st[1], st[2], st[3], st[4]
+            m = words.shape[0]
+            room = stop - fill
+            used, status, k = m, 0, 0
+            for i in range(m):
+                if k == room:
+                    used = i
+                    break
+                w = np.int64(words[i])
+                typ = w >> 28
+                if typ <= 1:
+                    t = (th << 6) | ((w >> 22) & 0x3F)
+                    x = (w >> 11) & 0x7FF
+                    y = w & 0x7FF
+                    j = fill + k
+                    out[2 * j] = t
+                    out[2 * j + 1] = x | (y << 16) | (typ << 32)
+                    k += 1
+                    drop = max(drop, last - t)
+                    last = t
+                    mx = max(mx, x)
+                    my = max(my, y)
+                elif typ == 8:
+                    th = w & 0xFFFFFFF
+                elif typ != 10 and typ != 14 and typ != 15:
+                    status = 2
+                    used = i
+                    break
+            st[0], st[1], st[2], st[3], st[4] = th, last, mx, my, drop
+            return used, fill + k, status
+
+        def decode(words, pos, end, out, fill, stop, st):
+            used, fill, status = decode_from(words[pos:end], out, fill, stop, st)
+            return pos + used, fill, status
+
+        @nb.njit(cache=True, nogil=True)
+        def count_in(words):  # pragma: no cover - compiled
+            k = 0
+            for i in range(words.shape[0]):
+                k += np.int64(words[i] < np.uint32(0x20000000))
+            return k
+
+        def count(words, lo, hi):
+            return count_in(words[lo:hi])
+
+        _KERNEL.append((decode, count))
+    return _KERNEL[0]
+
+
+def time_high_before(words: np.ndarray, i: int, lo: int, th: int) -> int:
+    """The last time high set in ``words[lo:i]``, else ``th`` (the one in force at ``lo``)."""
+    j = i - 1
+    while j >= lo:
+        k = max(lo, j - 4095)
+        hit = np.flatnonzero((words[k:j + 1] >> np.uint32(28)) == np.uint32(8))
+        if hit.size:
+            return int(words[k + hit[-1]] & np.uint32(0xFFFFFFF))
+        j = k - 1
+    return th
+
+
+def decode_words(words: np.ndarray) -> tuple[np.ndarray, int]:
+    """``(events, index of the first word of no EVT 2.0 type or len(words))`` of ``words``
+    (uint32, the data after the header), unchecked: the kernel's plain reading, for tests."""
+    words = np.ascontiguousarray(words, dtype="<u4")
+    out = np.empty(max(len(words), 1), EVENT_DTYPE)
+    st = np.zeros(5, np.int64)
+    pos, fill, status = kernel()[0](words, 0, len(words), out.view(np.int64), 0, len(out), st)
+    return out[:fill], pos
+
+
+def _bad(path, offset: int, word: int) -> UserError:
+    return UserError(f"{path}: cannot decode EVT2 file: the word at byte {offset} (0x{word:08x}) has event type "
+                     f"0x{word >> 28:x}, which EVT 2.0 does not define; the decoder stopped before the end of "
+                     f"the file (the file is damaged)")
+
+
+def _second_half(decode, words, pos, end, outs, j, fill, st, stretches):
+    """The second thread: decode ``words[pos:end]`` into the chunks ``outs[j:]`` from record
+    ``fill`` of ``outs[j]``, each to its end; append each chunk's part and check to ``stretches``,
+    ``(chunk, from, to, max x, max y, max step back, first t, last t)``; return ``(pos, j,
+    fill, status)`` where it stopped."""
+    n = len(outs[0])
+    while True:
+        f0 = fill
+        pos, fill, status = decode(words, pos, end, outs[j].view(np.int64), fill, n, st)
+        first = int(outs[j]["t"][f0]) if fill > f0 else 0
+        stretches.append((j, f0, fill, int(st[MAX_X]), int(st[MAX_Y]), int(st[MAX_DROP]), first, int(st[LAST_T])))
+        st[MAX_X] = st[MAX_Y] = st[MAX_DROP] = 0
+        if status or pos == end:
+            return pos, j, fill, status
+        j, fill = j + 1, 0
+
+
+def chunks(path: Path, body: int, n: int, sensor) -> Iterator[Union[np.ndarray, Batch]]:
+    """The events of the EVT 2.0 data of ``path`` from byte ``body`` on (whole words: the caller
+    checked), ``n`` at a time (the last chunk shorter): a full chunk the kernel found sorted and
+    inside ``sensor()`` (W, H) comes as a checked :class:`~neuromap.events.io._lend.Batch`, any
+    other as an EVENT_DTYPE array the registry validates. The events before a damaged word are
+    yielded, then UserError names the word.
+
+    Each block's event words are counted first (0.1 ns a word), so that the second half's
+    decoder knows where its first event goes: both halves write straight into the output chunks
+    (the chunk where they meet gets records from both), none is copied. Memory: one block and the
+    chunks its events fill, and what the consumer holds."""
+    from neuromap.events.io import ChunkPool
+    from neuromap.events.io.csv import _advise
+
+    decode, count = kernel()
+    st = np.zeros(5, np.int64)
+    block = min(BLOCK_BYTES, 4 * max(SPLIT_MIN_WORDS, 2 * n))      # about two chunks' words a block
+    buf = np.empty(block // 4, "<u4")
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    ex = ThreadPoolExecutor(1, thread_name_prefix="neuromap-evt2") if cores > 1 else None
+    pool = ChunkPool(n)
+    pool.KEEP = 3 + -(-len(buf) // n)      # (a block's chunks, and those the consumer holds)
+    out, fill = pool.take(), 0
+    W, H = sensor()
+
+    def done(chunk):
+        """A full chunk, as a checked batch or as an array; the check restarts."""
+        ok = st[MAX_DROP] == 0 and st[MAX_X] < W and st[MAX_Y] < H
+        st[MAX_X] = st[MAX_Y] = st[MAX_DROP] = 0
+        return checked_batch(chunk, W, H) if ok else chunk
+
+    try:
+        with open(path, "rb", buffering=0) as f:
+            f.seek(body)
+            offset = body         # of the block's first word in the file
+            while True:
+                _advise(f.fileno(), offset + len(buf) * 4, len(buf) * 4)
+                got = f.readinto(memoryview(buf).cast("B"))
+                if not got:
+                    break
+                words = buf[:got // 4]
+                m = len(words)
+                mid = m // 2 if ex is not None and m >= SPLIT_MIN_WORDS else m
+                k1 = int(count(words, 0, mid))
+                k2 = int(count(words, mid, m)) if mid < m else 0
+                outs = [out] + [pool.take() for _ in range((fill + k1 + k2) // n)]
+                second = None
+                if mid < m:
+                    st2 = np.zeros(5, np.int64)
+                    st2[TIME_HIGH] = time_high_before(words, mid, 0, int(st[TIME_HIGH]))
+                    j0, f0 = divmod(fill + k1, n)
+                    stretches: list = []
+                    second = ex.submit(_second_half, decode, words, mid, m, outs, j0, f0, st2, stretches)
+                try:
+                    pos, j = 0, 0
+                    while True:       # the first half, in this thread
+                        pos, fill, status = decode(words, pos, mid, outs[j].view(np.int64), fill, n, st)
+                        if fill == n and (second is None or j < j0):
+                            item = done(outs[j])
+                            yield item
+                            del item
+                            j, fill = j + 1, 0
+                        if status:
+                            raise _bad(path, offset + 4 * pos, int(words[pos]))
+                        if pos == mid:
+                            break
+                    if second is not None:
+                        p2, j, fill, s2 = second.result()
+                        second = None
+                        for c, a_, b_, mx, my, drop, first, last in stretches:
+                            if b_ > a_:     # its check goes on from the records before it
+                                st[MAX_DROP] = max(st[MAX_DROP], drop, st[LAST_T] - first)
+                                st[MAX_X], st[MAX_Y], st[LAST_T] = max(st[MAX_X], mx), max(st[MAX_Y], my), last
+                            if b_ == n:
+                                item = done(outs[c])
+                                yield item
+                                del item
+                        st[TIME_HIGH] = st2[TIME_HIGH]
+                        if s2:
+                            raise _bad(path, offset + 4 * p2, int(words[p2]))
+                    out = outs[j] if fill < n else pool.take()
+                    fill %= n
+                    del outs
+                finally:
+                    if second is not None:
+                        second.result()        # (the arrays must not change under it)
+                offset += got
+    finally:
+        if ex is not None:
+            ex.shutdown(wait=True)
+    if fill:
+        yield out[:fill]
