@@ -6,8 +6,9 @@ warm; and bounded memory on a multi-GB file.
 every format (npz both compressed, as neuromap writes it, and stored, as ``np.savez`` writes it;
 EVT3 encoded as a sensor does). For each format, in one run and interleaved round by round:
 ``neuromap.events.io.iter_chunks`` (1 M-event chunks: decode, EVENT_DTYPE packing, validation;
-HDF5/AEDAT4/DAT/RAW through the sandboxed decoder process; DAT and EVT2 chunks are the decoder's
-shared memory itself, checked in place, no packing) and the library alone in process
+HDF5/AEDAT4/DAT through the sandboxed decoder processes, DAT chunks the decoder's shared memory
+itself, checked in place, no packing; EVT2 and EVT3 by neuromap's numba kernels in process, EVT2
+on two threads) and the library alone in process
 (``np.load`` of the four arrays, ``pyarrow.csv.read_csv``, ``h5py`` reading the four datasets,
 ``aedat.Decoder``, ``expelliarmus.Wizard.read_chunk`` with the read buffer neuromap gives it, its
 fastest setting measured, ``evt3.decode_file_batches``), each

@@ -16,20 +16,23 @@ and any other type is an error (the file is damaged). That is expelliarmus 1.1's
 (its C source, word for word); the tests decode random word streams with both and require the same
 events and the same refusals (``tests/test_io_evt2_kernel.py``).
 
-Why not expelliarmus in the sandboxed decoder process (as DAT still is): it decodes on one core at
-about the speed of this kernel (2.2-2.8 ns a word on this project's 2-core machine), and on top of
-it neuromap checked every record and, to use both cores, had two decoder processes each scan the
-other's stripes: 1.8-2.3x expelliarmus' CPU time, within 1.25x of its wall time only while
-nothing else ran (benchmarks/README.md). Here each block of the file is decoded in two halves at
-once (the second half starts with the last time high before it, found by a backward scan: one
-word in 64 of a sensor's stream is one), the first half straight into the output chunks and the
-second into a scratch array copied after it, and the kernel checks the records while it writes
-them. No foreign code runs: the kernel reads only its block's words and writes at most one record
-per word into arrays sized for that, so there is nothing to isolate.
+Why not expelliarmus in the sandboxed decoder process (as DAT still is): it decodes on one core,
+and on top of it neuromap checked every record and, to use both cores, had two decoder processes
+each scan the other's stripes: 1.8-2.3x expelliarmus' CPU time, and within 1.25x of its wall time
+only while nothing else ran (benchmarks/README.md). Here each block of the file (two chunks of words,
+8 MB at most) is decoded
+in two parts at once, both straight into the output chunks: its event words are counted first
+(0.2 ns a word), so the second part knows where its first event goes, and it starts with the last
+time high before it (found by scanning back: one word in 64 of a sensor's stream is one). The
+second thread then reads the next block, and the parts' sizes follow the two threads' speeds
+(:func:`_share`). The kernel checks the records while it writes them. No foreign code runs: the
+kernel reads only its block's words and writes at most one record per word into chunks counted
+for them, so there is nothing to isolate.
 """
 from __future__ import annotations
 
 import os
+import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Iterator, Union
@@ -37,7 +40,7 @@ from typing import Iterator, Union
 import numpy as np
 
 from neuromap.errors import UserError
-from neuromap.events import EVENT_DTYPE, copy_events
+from neuromap.events import EVENT_DTYPE
 from neuromap.events.io._lend import Batch, checked_batch
 
 #: Bytes read per block (whole words), read ahead with ``posix_fadvise(WILLNEED)``.
@@ -145,11 +148,22 @@ def _bad(path, offset: int, word: int) -> UserError:
                      f"the file (the file is damaged)")
 
 
-def _second_half(decode, words, pos, end, outs, j, fill, st, stretches):
+def _read(f, buf: np.ndarray, offset: int) -> int:
+    """Read the block at ``offset`` of ``f`` into ``buf`` (bytes read), asking the kernel to read
+    the one after it ahead."""
+    from neuromap.events.io.csv import _advise
+
+    _advise(f.fileno(), offset + buf.nbytes, buf.nbytes)
+    return f.readinto(memoryview(buf).cast("B"))
+
+
+def _second_half(decode, words, pos, end, outs, j, fill, st, stretches, f, nxt, offset):
     """The second thread: decode ``words[pos:end]`` into the chunks ``outs[j:]`` from record
     ``fill`` of ``outs[j]``, each to its end; append each chunk's part and check to ``stretches``,
-    ``(chunk, from, to, max x, max y, max step back, first t, last t)``; return ``(pos, j,
-    fill, status)`` where it stopped."""
+    ``(chunk, from, to, max x, max y, max step back, first t, last t)``; then read the next
+    block (at ``offset``) into ``nxt``. Returns ``(pos, j, fill, status, seconds, bytes read)``:
+    where it stopped, how long it all took, the next block's size."""
+    t0 = time.perf_counter()
     n = len(outs[0])
     while True:
         f0 = fill
@@ -158,8 +172,22 @@ def _second_half(decode, words, pos, end, outs, j, fill, st, stretches):
         stretches.append((j, f0, fill, int(st[MAX_X]), int(st[MAX_Y]), int(st[MAX_DROP]), first, int(st[LAST_T])))
         st[MAX_X] = st[MAX_Y] = st[MAX_DROP] = 0
         if status or pos == end:
-            return pos, j, fill, status
+            got = _read(f, nxt, offset)
+            return pos, j, fill, status, time.perf_counter() - t0, got
         j, fill = j + 1, 0
+
+
+def _share(share: float, w1: int, t1: float, w2: int, t2: float) -> float:
+    r"""The next block's share of words for the first thread, from this block's: the first
+    thread decoded :math:`w_1` words in :math:`t_1` seconds, handing on its chunks (the consumer's
+    work in between included), the second :math:`w_2` in :math:`t_2`, reading the next block
+    included. The share that would have made both take as long is :math:`s^* = r_1 / (r_1 + r_2)`
+    with :math:`r_i = w_i / t_i`; the next share is :math:`(s + s^*) / 2`, within [0.1, 0.9]. (On
+    the reading benchmark's file it settles near 0.6 within three blocks.)"""
+    if t1 <= 0 or t2 <= 0 or w1 <= 0 or w2 <= 0:
+        return share
+    r1, r2 = w1 / t1, w2 / t2
+    return min(0.9, max(0.1, 0.5 * (share + r1 / (r1 + r2))))
 
 
 def chunks(path: Path, body: int, n: int, sensor) -> Iterator[Union[np.ndarray, Batch]]:
@@ -174,18 +202,18 @@ def chunks(path: Path, body: int, n: int, sensor) -> Iterator[Union[np.ndarray, 
     (the chunk where they meet gets records from both), none is copied. Memory: one block and the
     chunks its events fill, and what the consumer holds."""
     from neuromap.events.io import ChunkPool
-    from neuromap.events.io.csv import _advise
 
     decode, count = kernel()
     st = np.zeros(5, np.int64)
     block = min(BLOCK_BYTES, 4 * max(SPLIT_MIN_WORDS, 2 * n))      # about two chunks' words a block
-    buf = np.empty(block // 4, "<u4")
+    bufs = [np.empty(block // 4, "<u4") for _ in "ab"]   # the block decoded, the next one read
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     ex = ThreadPoolExecutor(1, thread_name_prefix="neuromap-evt2") if cores > 1 else None
     pool = ChunkPool(n)
-    pool.KEEP = 3 + -(-len(buf) // n)      # (a block's chunks, and those the consumer holds)
+    pool.KEEP = 3 + -(-len(bufs[0]) // n)      # (a block's chunks, and those the consumer holds)
     out, fill = pool.take(), 0
     W, H = sensor()
+    share = 0.55          # of a block's words decoded in this thread (:func:`_share`; it settles near 0.6)
 
     def done(chunk):
         """A full chunk, as a checked batch or as an array; the check restarts."""
@@ -197,14 +225,11 @@ def chunks(path: Path, body: int, n: int, sensor) -> Iterator[Union[np.ndarray, 
         with open(path, "rb", buffering=0) as f:
             f.seek(body)
             offset = body         # of the block's first word in the file
-            while True:
-                _advise(f.fileno(), offset + len(buf) * 4, len(buf) * 4)
-                got = f.readinto(memoryview(buf).cast("B"))
-                if not got:
-                    break
-                words = buf[:got // 4]
+            got = _read(f, bufs[0], offset)
+            while got:
+                words = bufs[0][:got // 4]
                 m = len(words)
-                mid = m // 2 if ex is not None and m >= SPLIT_MIN_WORDS else m
+                mid = max(1, int(m * share)) if ex is not None and m >= SPLIT_MIN_WORDS else m
                 k1 = int(count(words, 0, mid))
                 k2 = int(count(words, mid, m)) if mid < m else 0
                 outs = [out] + [pool.take() for _ in range((fill + k1 + k2) // n)]
@@ -214,7 +239,9 @@ def chunks(path: Path, body: int, n: int, sensor) -> Iterator[Union[np.ndarray, 
                     st2[TIME_HIGH] = time_high_before(words, mid, 0, int(st[TIME_HIGH]))
                     j0, f0 = divmod(fill + k1, n)
                     stretches: list = []
-                    second = ex.submit(_second_half, decode, words, mid, m, outs, j0, f0, st2, stretches)
+                    t_main = time.perf_counter()
+                    second = ex.submit(_second_half, decode, words, mid, m, outs, j0, f0, st2, stretches,
+                                       f, bufs[1], offset + got)
                 try:
                     pos, j = 0, 0
                     while True:       # the first half, in this thread
@@ -229,7 +256,9 @@ def chunks(path: Path, body: int, n: int, sensor) -> Iterator[Union[np.ndarray, 
                         if pos == mid:
                             break
                     if second is not None:
-                        p2, j, fill, s2 = second.result()
+                        t_main = time.perf_counter() - t_main
+                        p2, j, fill, s2, t_second, got_next = second.result()
+                        share = _share(share, mid, t_main, m - mid, t_second)
                         second = None
                         for c, a_, b_, mx, my, drop, first, last in stretches:
                             if b_ > a_:     # its check goes on from the records before it
@@ -242,6 +271,8 @@ def chunks(path: Path, body: int, n: int, sensor) -> Iterator[Union[np.ndarray, 
                         st[TIME_HIGH] = st2[TIME_HIGH]
                         if s2:
                             raise _bad(path, offset + 4 * p2, int(words[p2]))
+                    else:
+                        got_next = _read(f, bufs[1], offset + got)
                     out = outs[j] if fill < n else pool.take()
                     fill %= n
                     del outs
@@ -249,6 +280,8 @@ def chunks(path: Path, body: int, n: int, sensor) -> Iterator[Union[np.ndarray, 
                     if second is not None:
                         second.result()        # (the arrays must not change under it)
                 offset += got
+                got = got_next
+                bufs.reverse()
     finally:
         if ex is not None:
             ex.shutdown(wait=True)
