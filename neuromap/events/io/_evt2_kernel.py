@@ -157,23 +157,25 @@ def _read(f, buf: np.ndarray, offset: int) -> int:
     return f.readinto(memoryview(buf).cast("B"))
 
 
-def _second_half(decode, words, pos, end, outs, j, fill, st, stretches, f, nxt, offset):
-    """The second thread: decode ``words[pos:end]`` into the chunks ``outs[j:]`` from record
-    ``fill`` of ``outs[j]``, each to its end; append each chunk's part and check to ``stretches``,
-    ``(chunk, from, to, max x, max y, max step back, first t, last t)``; then read the next
-    block (at ``offset``) into ``nxt``. Returns ``(pos, j, fill, status, seconds, bytes read)``:
-    where it stopped, how long it all took, the next block's size."""
+def _second_half(count, decode, words, pos, end, outs, fill, st, stretches, f, nxt, offset):
+    """The second thread: count the event words before ``pos`` (the first part's events follow
+    record ``fill`` of ``outs[0]``), decode ``words[pos:end]`` into the chunks from there on,
+    each to its end; append each chunk's part and check to ``stretches``, ``(chunk, from, to, max
+    x, max y, max step back, first t, last t)``; then read the next block (at ``offset``) into
+    ``nxt``. Returns ``(pos, j, fill, status, seconds, bytes read, (j0, f0))``: where it stopped,
+    how long it all took, the next block's size, and where the first part's events end."""
     t0 = time.perf_counter()
     n = len(outs[0])
+    j, fill = j0, f0 = divmod(fill + count(words, 0, pos), n)
     while True:
-        f0 = fill
+        a = fill
         pos, fill, status = decode(words, pos, end, outs[j].view(np.int64), fill, n, st)
-        first = int(outs[j]["t"][f0]) if fill > f0 else 0
-        stretches.append((j, f0, fill, int(st[MAX_X]), int(st[MAX_Y]), int(st[MAX_DROP]), first, int(st[LAST_T])))
+        first = int(outs[j]["t"][a]) if fill > a else 0
+        stretches.append((j, a, fill, int(st[MAX_X]), int(st[MAX_Y]), int(st[MAX_DROP]), first, int(st[LAST_T])))
         st[MAX_X] = st[MAX_Y] = st[MAX_DROP] = 0
         if status or pos == end:
             got = _read(f, nxt, offset)
-            return pos, j, fill, status, time.perf_counter() - t0, got
+            return pos, j, fill, status, time.perf_counter() - t0, got, (j0, f0)
         j, fill = j + 1, 0
 
 
@@ -210,7 +212,7 @@ def chunks(path: Path, body: int, n: int, sensor) -> Iterator[Union[np.ndarray, 
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     ex = ThreadPoolExecutor(1, thread_name_prefix="neuromap-evt2") if cores > 1 else None
     pool = ChunkPool(n)
-    pool.KEEP = 3 + -(-len(bufs[0]) // n)      # (a block's chunks, and those the consumer holds)
+    pool.KEEP = 4 + len(bufs[0]) // n      # (a block's chunks, and those the consumer holds)
     out, fill = pool.take(), 0
     W, H = sensor()
     share = 0.55          # of a block's words decoded in this thread (:func:`_share`; it settles near 0.6)
@@ -230,23 +232,21 @@ def chunks(path: Path, body: int, n: int, sensor) -> Iterator[Union[np.ndarray, 
                 words = bufs[0][:got // 4]
                 m = len(words)
                 mid = max(1, int(m * share)) if ex is not None and m >= SPLIT_MIN_WORDS else m
-                k1 = int(count(words, 0, mid))
-                k2 = int(count(words, mid, m)) if mid < m else 0
-                outs = [out] + [pool.take() for _ in range((fill + k1 + k2) // n)]
+                # chunks for every word an event (those left empty go back to the pool)
+                outs = [out] + [pool.take() for _ in range((fill + m) // n)]
                 second = None
                 if mid < m:
                     st2 = np.zeros(5, np.int64)
                     st2[TIME_HIGH] = time_high_before(words, mid, 0, int(st[TIME_HIGH]))
-                    j0, f0 = divmod(fill + k1, n)
                     stretches: list = []
                     t_main = time.perf_counter()
-                    second = ex.submit(_second_half, decode, words, mid, m, outs, j0, f0, st2, stretches,
+                    second = ex.submit(_second_half, count, decode, words, mid, m, outs, fill, st2, stretches,
                                        f, bufs[1], offset + got)
                 try:
                     pos, j = 0, 0
                     while True:       # the first half, in this thread
                         pos, fill, status = decode(words, pos, mid, outs[j].view(np.int64), fill, n, st)
-                        if fill == n and (second is None or j < j0):
+                        if fill == n:   # (full from this part alone: before where the parts meet)
                             item = done(outs[j])
                             yield item
                             del item
@@ -257,7 +257,10 @@ def chunks(path: Path, body: int, n: int, sensor) -> Iterator[Union[np.ndarray, 
                             break
                     if second is not None:
                         t_main = time.perf_counter() - t_main
-                        p2, j, fill, s2, t_second, got_next = second.result()
+                        j1, f1 = j, fill
+                        p2, j, fill, s2, t_second, got_next, meet = second.result()
+                        if meet != (j1, f1):
+                            raise UserError(f"{path}: internal: the EVT2 decoder's two parts do not meet")
                         share = _share(share, mid, t_main, m - mid, t_second)
                         second = None
                         for c, a_, b_, mx, my, drop, first, last in stretches:
