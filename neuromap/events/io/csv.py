@@ -35,7 +35,6 @@ import pandas as pd
 from neuromap.errors import UserError
 from neuromap.events import CELEX5_SENSOR, EVENT_DTYPE, Recording, copy_events
 from neuromap.events.io import ChunkPool, Format, Source, register
-from neuromap.events.io._csv_kernel import parse_kernel as _parse_kernel
 from neuromap.events.io._csv_pandas import pandas_chunks as _pandas_chunks
 
 _META = re.compile(r"#\s*sensor_size=(\d+),(\d+)(?:\s+duration_us=(\d+))?(?:\s+events=(\d+))?")
@@ -99,7 +98,7 @@ FAST_MAX_ROW = 4096
 SPLIT_MIN_BYTES = 1 << 20
 def _fast_chunks(path: Path, n: int, skip_rows: int, state: dict):
     """Reader 1: EVENT_DTYPE arrays of ``n`` events (the last one shorter) parsed by
-    :func:`_parse_kernel`; returns True at the end of the file, False at the first row it does not
+    :func:`~neuromap.events.io._csv_kernel.parse_kernel`; returns True at the end of the file, False at the first row it does not
     read (``state["rows"]`` says how many data rows it yielded) or when the header is not
     ``t,x,y,p`` (then it reads nothing). A block is parsed in two halves at once (split after the
     first line end past its middle; :data:`SPLIT_MIN_BYTES`), the second's rows taken only when the
@@ -112,7 +111,9 @@ def _fast_chunks(path: Path, n: int, skip_rows: int, state: dict):
         header = f.readline(FAST_MAX_ROW)
         if header.rstrip(b"\r\n") != b"t,x,y,p" or not header.endswith(b"\n"):
             return False
-        parse = _parse_kernel()
+        from neuromap.events.io._csv_kernel import parse_kernel
+
+        parse = parse_kernel()
         fd = f.fileno()
         buf = np.empty(FAST_BLOCK + FAST_MAX_ROW, np.uint8)
         offset = f.tell()     # of buf[have] in the file
