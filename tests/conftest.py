@@ -33,3 +33,14 @@ def trained_model(demo_recordings, tmp_path_factory):
     out = tmp_path_factory.mktemp("model") / "m"
     assert main(["train", str(demo_recordings["train"]), "--out", str(out), "--roi", "auto", "--quiet"]) == 0
     return out
+
+
+@pytest.fixture(scope="session")
+def tripod_run(trained_model, demo_recordings, tmp_path_factory):
+    """A run directory: ``neuromap imitate`` (in this process) of ``demo_recordings['tripod']`` with
+    ``trained_model``, made once for the session. Tests only read it (copy it to change it)."""
+    from neuromap.cli import main
+
+    out = tmp_path_factory.mktemp("tripod_run") / "run"
+    assert main(["imitate", str(demo_recordings["tripod"]), "--model", str(trained_model), "--out", str(out)]) == 0
+    return out

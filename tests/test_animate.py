@@ -12,10 +12,9 @@ from neuromap.cli import main
 
 
 @pytest.fixture(scope="module")
-def run_dir(trained_model, demo_recordings, tmp_path_factory):
-    out = tmp_path_factory.mktemp("anim") / "run"
-    assert main(["imitate", str(demo_recordings["tripod"]), "--model", str(trained_model), "--out", str(out)]) == 0
-    return out
+def run_dir(tripod_run):
+    """The session's imitate run of the re-cut tripod (conftest.py); animate only reads it."""
+    return tripod_run
 
 
 def _cli(capsys, *args):

@@ -28,9 +28,8 @@ def test_train_converges_and_writes_the_contract(trained_model):
         assert f"\n{key} = " in model
 
 
-def test_imitate_reproduces_the_recut_tripod(trained_model, demo_recordings, tmp_path):
-    out = tmp_path / "run"
-    assert main(["imitate", str(demo_recordings["tripod"]), "--model", str(trained_model), "--out", str(out)]) == 0
+def test_imitate_reproduces_the_recut_tripod(tripod_run):
+    out = tripod_run   # `imitate TRIPOD --model MODEL --out RUN` in this process (conftest.py), exit 0
     for name in ("spikes.csv", "input_spikes.npz", "summary.json", "activity.npz", "student.csv", "gait.png"):
         assert (out / name).is_file(), name
     spikes = pd.read_csv(out / "spikes.csv")
@@ -88,9 +87,8 @@ def test_unbuilt_or_unknown_backend_is_a_clear_error(tmp_path, demo_recordings):
                       "invalid choice")
 
 
-def test_energy_report_command_end_to_end(trained_model, demo_recordings, tmp_path):
-    run_dir = tmp_path / "run"
-    assert main(["imitate", str(demo_recordings["tripod"]), "--model", str(trained_model), "--out", str(run_dir)]) == 0
+def test_energy_report_command_end_to_end(tripod_run, tmp_path):
+    run_dir = tripod_run   # the imitate run of test_imitate_reproduces_the_recut_tripod (conftest.py)
     out = tmp_path / "report"
     assert main(["report", str(run_dir), "--out", str(out)]) == 0
     html = (out / "energy_report.html").read_text()

@@ -1,17 +1,22 @@
 """One-line refusals that say what the user gave: a CSV value quoted as the file holds it (defect 2),
-animate naming only the options given (defect 3a), no sensor warning before a refusal (defect 4)."""
-import subprocess
-import sys
+animate naming only the options given (defect 3a), no sensor warning before a refusal (defect 4).
 
+The commands run in this process (``neuromap.cli.main``, which ``python -m neuromap`` exits with):
+a new process per command costs about a second each (numba's import and its cache)."""
 import pytest
 
+from neuromap.cli import main
 from neuromap.errors import UserError
 
 
-def _cli(*args, cwd=None):
-    res = subprocess.run([sys.executable, "-m", "neuromap", *map(str, args)], capture_output=True, text=True,
-                         cwd=cwd)
-    return res.returncode, res.stderr.strip().splitlines()
+@pytest.fixture
+def _cli(capsys):
+    """``neuromap ARGS`` in this process: (exit code, stderr lines)."""
+    def cli(*args):
+        capsys.readouterr()
+        rc = main([str(a) for a in args])
+        return rc, capsys.readouterr().err.strip().splitlines()
+    return cli
 
 
 def _one_error(rc, err):
@@ -21,7 +26,7 @@ def _one_error(rc, err):
 
 @pytest.mark.parametrize("value", ["99999999999999999999", "-99999999999999999999", "18446744073709551615",
                                    "1e30"])
-def test_csv_value_out_of_range_is_quoted_as_the_file_holds_it(tmp_path, value):
+def test_csv_value_out_of_range_is_quoted_as_the_file_holds_it(tmp_path, value, _cli):
     p = tmp_path / "huge.csv"
     p.write_text(f"t,x,y,p\n0,1,2,1\n{value},7,4,0\n")
     msg = _one_error(*_cli("info", p, "--check"))
@@ -39,7 +44,7 @@ def test_csv_value_in_a_later_chunk_is_quoted_from_its_row(tmp_path):
             pass
 
 
-def test_a_refused_csv_gets_its_error_and_no_sensor_warning_a_good_one_its_warning(tmp_path):
+def test_a_refused_csv_gets_its_error_and_no_sensor_warning_a_good_one_its_warning(tmp_path, _cli):
     for name, body, why in (("p2", "0,1,2,2\n10,3,4,0\n", "polarity"),
                             ("unsorted", "10,1,2,1\n5,3,4,0\n", "timestamps decrease")):
         p = tmp_path / f"{name}.csv"
@@ -52,10 +57,8 @@ def test_a_refused_csv_gets_its_error_and_no_sensor_warning_a_good_one_its_warni
     assert rc == 0 and len(err) == 1 and err[0].startswith("warning: ") and "taking 240x180" in err[0], err
 
 
-def test_animate_names_only_the_options_given(demo_recordings, trained_model, tmp_path):
-    run = tmp_path / "run"
-    rc, err = _cli("imitate", demo_recordings["tripod"], "--model", trained_model, "--out", run)
-    assert rc == 0, err
+def test_animate_names_only_the_options_given(tripod_run, tmp_path, _cli):
+    run = tripod_run
     gif = tmp_path / "a.gif"
     msg = _one_error(*_cli("animate", run, "--out", gif, "--start", "999"))
     assert "--start 999 s" in msg and "lie outside the run" in msg and "--duration" not in msg and "None" not in msg

@@ -28,11 +28,9 @@ def _refused(rc, err, *fragments):
 
 
 @pytest.fixture(scope="module")
-def run_dir(demo_recordings, trained_model, tmp_path_factory):
-    out = tmp_path_factory.mktemp("fixrun") / "run"
-    rc, err = _cli("imitate", demo_recordings["tripod"], "--model", trained_model, "--out", out)
-    assert rc == 0, err
-    return out
+def run_dir(tripod_run):
+    """A previous run directory: the session's imitate run of the re-cut tripod (conftest.py)."""
+    return tripod_run
 
 
 def test_imitate_refuses_a_model_directory_as_out(demo_recordings, trained_model, tmp_path):
