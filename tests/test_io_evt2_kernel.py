@@ -22,8 +22,11 @@ HEADER = b"% evt 2.0\n% geometry 2048x2048\n% end\n"
 
 
 def _library(tmp_path, words: np.ndarray) -> np.ndarray:
+    """expelliarmus' events of ``words``, led by an EXT_TRIGGER word (skipped by both decoders): data
+    whose first byte is '%' would be a header line to expelliarmus, which loops forever on a header
+    line without newline (neuromap refuses such files before decoding them)."""
     p = tmp_path / "lib.raw"
-    p.write_bytes(HEADER + np.asarray(words, "<u4").tobytes())
+    p.write_bytes(HEADER + np.asarray([0xA0000000, *np.asarray(words).tolist()], "<u4").tobytes())
     parts = list(Wizard(encoding="evt2", fpath=p, chunk_size=1 << 16).read_chunk())
     out = np.zeros(sum(len(a) for a in parts), EVENT_DTYPE)
     k = 0

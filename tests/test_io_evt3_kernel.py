@@ -18,8 +18,10 @@ HEADER = b"% evt 3.0\n% format EVT3;height=2048;width=2048\n% end\n"
 
 
 def _library(tmp_path, words: np.ndarray, name="w.raw") -> np.ndarray:
+    """evt3's events of ``words``, led by an ADDR_Y word (skipped by both decoders: it comes before
+    any TIME_HIGH): data whose first byte is '%' would be a header line to evt3."""
     p = tmp_path / name
-    p.write_bytes(HEADER + np.asarray(words, "<u2").tobytes())
+    p.write_bytes(HEADER + np.asarray([0, *np.asarray(words).tolist()], "<u2").tobytes())
     parts = []
     for b in evt3.decode_file_batches(str(p), batch_bytes=1 << 16):
         a = np.empty(len(b), EVENT_DTYPE)
