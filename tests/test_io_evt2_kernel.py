@@ -16,6 +16,7 @@ from neuromap.errors import UserError
 from neuromap.events import EVENT_DTYPE
 from neuromap.events import io
 from neuromap.events.io import _evt2_kernel, _lend, prophesee
+from test_io import _events, _mutants, _outcome, _write
 
 SENSOR = (64, 48)
 HEADER = b"% evt 2.0\n% geometry 2048x2048\n% end\n"
@@ -90,14 +91,6 @@ def _evt2_file(path, t, x, y, p, extra=(), sensor=SENSOR):
     return path
 
 
-def _outcome(f, n=500):
-    """The events of ``f`` read in ``n``-event chunks (copied out), or the error it gives."""
-    try:
-        return np.concatenate([c.copy() for c in io.iter_chunks(f, n)])
-    except UserError as exc:
-        return str(exc)
-
-
 def _one_pass(f, n=500):
     with pytest.MonkeyPatch.context() as m:
         m.setattr(_evt2_kernel, "SPLIT_MIN_WORDS", 1 << 62)
@@ -170,7 +163,6 @@ def test_chunks_are_the_size_asked_and_checked_while_decoded(tmp_path, monkeypat
 def test_damaged_files_read_the_same_in_halves_and_checked_or_not(tmp_path, monkeypatch):
     """Random byte mutations of an EVT2 file: the same events, or the same error, read in two
     halves with the kernel's check, in one pass, and with the registry checking every chunk."""
-    from test_io import _events, _mutants, _write
     from neuromap.events import Recording
 
     ev = _events(6500, t_max=2_000_000)
@@ -225,3 +217,18 @@ def test_block_and_chunk_sizes_agree_with_one_pass(tmp_path, monkeypatch):
                for c in _evt2_kernel.chunks(f, len(f.read_bytes()) - 4 * len(words), chunk, lambda: (2048, 2048))]
         assert all(len(c) == chunk for c in got[:-1])
         _same(np.concatenate(got), want)
+
+
+def test_a_step_back_where_the_two_parts_meet_is_refused(tmp_path, monkeypatch):
+    """The two parts' checks are joined where they meet: time going back exactly between the first
+    part's last event and the second part's first (inside one chunk) is refused, as one pass
+    refuses it."""
+    m = 1000
+    mid = int(m * _evt2_kernel.FIRST_SHARE)
+    words = [(1 << 28) | (10 << 22) | (3 << 11) | 4] * mid + [(1 << 28) | (5 << 22) | (3 << 11) | 4] * (m - mid)
+    f = tmp_path / "back.raw"
+    f.write_bytes(b"% evt 2.0\n% geometry 64x48\n% end\n" + np.asarray(words, "<u4").tobytes())
+    monkeypatch.setattr(_evt2_kernel, "SPLIT_MIN_WORDS", m)      # one block of m words, split
+    got = _outcome(f, 100)
+    assert isinstance(got, str) and f"decrease at event {mid}" in got, got
+    assert got == _one_pass(f, 100)

@@ -31,6 +31,7 @@ for them, so there is nothing to isolate.
 """
 from __future__ import annotations
 
+import functools
 import os
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -45,12 +46,17 @@ from neuromap.events.io._lend import Batch, checked_batch
 
 #: Bytes read per block (whole words), read ahead with ``posix_fadvise(WILLNEED)``.
 BLOCK_BYTES = 16 << 20
-#: Blocks of at least this many words are decoded in two halves at once (on two or more cores).
+#: Blocks of at least this many words are decoded in two parts at once (on two or more cores).
 SPLIT_MIN_WORDS = 1 << 16
+#: The first block's share of words for the first thread (the next ones': :func:`_share`; on the
+#: reading benchmark's file it settles near 0.6).
+FIRST_SHARE = 0.55
 
-#: The decoder's state (an int64 array): the time high, then the check since the chunk began:
-#: the last t, the largest x and y, the largest step back in time (0: none).
-TIME_HIGH, LAST_T, MAX_X, MAX_Y, MAX_DROP = range(5)
+#: The decoder's state (an int64 array): the time high, the last t, and the check since the chunk
+#: began: the bitwise or of (W - 1 - x) | (H - 1 - y) | (t - t_before) over its records, negative
+#: exactly when one of them is outside the sensor or earlier than the record before it. (One or
+#: a record instead of three max-reductions: 14 % less time for the kernel, measured side by side.)
+TIME_HIGH, LAST_T, CHECK = range(3)
 #: status codes the kernel returns
 OK, BAD_WORD = 0, 2
 
@@ -62,16 +68,18 @@ def kernel():
     -> (pos, fill, status)`` decodes ``words[pos:end]`` into ``out`` (EVENT_DTYPE records read as
     int64 pairs: t, then x | y << 16 | p << 32) from record ``fill`` until record ``stop`` is
     reached or the words end (status OK), or up to a word of no EVT 2.0 type (status BAD_WORD,
-    ``pos`` its index), the state's check following the records it writes; ``count(words, lo,
-    hi)`` is the number of event words (types 0, 1) in ``words[lo:hi]``."""
+    ``pos`` its index), the state's check (:data:`CHECK`, against a sensor of ``W`` x ``H``)
+    following the records it writes; ``count(words, lo, hi)`` is the number of event words
+    (types 0, 1) in ``words[lo:hi]``."""
     if not _KERNEL:
         import numba as nb
 
         @nb.njit(cache=True, nogil=True, boundscheck=False)
-        def decode_from(words, out, fill, stop, st):  # pragma: no cover - compiled
+        def decode_from(words, out, fill, stop, st, W, H):  # pragma: no cover - compiled
             # (a loop over range(len) from 0: numba then leaves out the negative-index checks,
             # 10 % faster than a while loop from pos)
-            th, last, mx, my, drop = st[0], st[1], st[2], st[3], st[4]
+            th, last, acc = st[0], st[1], st[2]
+            wm, hm = W - 1, H - 1
             m = words.shape[0]
             room = stop - fill
             used, status, k = m, 0, 0
@@ -89,21 +97,19 @@ def kernel():
                     out[2 * j] = t
                     out[2 * j + 1] = x | (y << 16) | (typ << 32)
                     k += 1
-                    drop = max(drop, last - t)
+                    acc |= (wm - x) | (hm - y) | (t - last)
                     last = t
-                    mx = max(mx, x)
-                    my = max(my, y)
                 elif typ == 8:
                     th = w & 0xFFFFFFF
                 elif typ != 10 and typ != 14 and typ != 15:
                     status = 2
                     used = i
                     break
-            st[0], st[1], st[2], st[3], st[4] = th, last, mx, my, drop
+            st[0], st[1], st[2] = th, last, acc
             return used, fill + k, status
 
-        def decode(words, pos, end, out, fill, stop, st):
-            used, fill, status = decode_from(words[pos:end], out, fill, stop, st)
+        def decode(words, pos, end, out, fill, stop, st, W=2048, H=2048):
+            used, fill, status = decode_from(words[pos:end], out, fill, stop, st, W, H)
             return pos + used, fill, status
 
         @nb.njit(cache=True, nogil=True)
@@ -137,7 +143,7 @@ def decode_words(words: np.ndarray) -> tuple[np.ndarray, int]:
     (uint32, the data after the header), unchecked: the kernel's plain reading, for tests."""
     words = np.ascontiguousarray(words, dtype="<u4")
     out = np.empty(max(len(words), 1), EVENT_DTYPE)
-    st = np.zeros(5, np.int64)
+    st = np.zeros(3, np.int64)
     pos, fill, status = kernel()[0](words, 0, len(words), out.view(np.int64), 0, len(out), st)
     return out[:fill], pos
 
@@ -160,8 +166,8 @@ def _read(f, buf: np.ndarray, offset: int) -> int:
 def _second_half(count, decode, words, pos, end, outs, fill, st, stretches, f, nxt, offset):
     """The second thread: count the event words before ``pos`` (the first part's events follow
     record ``fill`` of ``outs[0]``), decode ``words[pos:end]`` into the chunks from there on,
-    each to its end; append each chunk's part and check to ``stretches``, ``(chunk, from, to, max
-    x, max y, max step back, first t, last t)``; then read the next block (at ``offset``) into
+    each to its end; append each chunk's part and check to ``stretches``, ``(chunk, from, to,
+    check, first t, last t)``; then read the next block (at ``offset``) into
     ``nxt``. Returns ``(pos, j, fill, status, seconds, bytes read, (j0, f0))``: where it stopped,
     how long it all took, the next block's size, and where the first part's events end."""
     t0 = time.perf_counter()
@@ -171,8 +177,8 @@ def _second_half(count, decode, words, pos, end, outs, fill, st, stretches, f, n
         a = fill
         pos, fill, status = decode(words, pos, end, outs[j].view(np.int64), fill, n, st)
         first = int(outs[j]["t"][a]) if fill > a else 0
-        stretches.append((j, a, fill, int(st[MAX_X]), int(st[MAX_Y]), int(st[MAX_DROP]), first, int(st[LAST_T])))
-        st[MAX_X] = st[MAX_Y] = st[MAX_DROP] = 0
+        stretches.append((j, a, fill, int(st[CHECK]), first, int(st[LAST_T])))
+        st[CHECK] = 0
         if status or pos == end:
             got = _read(f, nxt, offset)
             return pos, j, fill, status, time.perf_counter() - t0, got, (j0, f0)
@@ -206,7 +212,9 @@ def chunks(path: Path, body: int, n: int, sensor) -> Iterator[Union[np.ndarray, 
     from neuromap.events.io import ChunkPool
 
     decode, count = kernel()
-    st = np.zeros(5, np.int64)
+    W, H = sensor()
+    decode = functools.partial(decode, W=W, H=H)    # (the check's sensor)
+    st = np.zeros(3, np.int64)
     block = min(BLOCK_BYTES, 4 * max(SPLIT_MIN_WORDS, 2 * n))      # about two chunks' words a block
     bufs = [np.empty(block // 4, "<u4") for _ in "ab"]   # the block decoded, the next one read
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
@@ -214,13 +222,12 @@ def chunks(path: Path, body: int, n: int, sensor) -> Iterator[Union[np.ndarray, 
     pool = ChunkPool(n)
     pool.KEEP = 4 + len(bufs[0]) // n      # (a block's chunks, and those the consumer holds)
     out, fill = pool.take(), 0
-    W, H = sensor()
-    share = 0.55          # of a block's words decoded in this thread (:func:`_share`; it settles near 0.6)
+    share = FIRST_SHARE   # of a block's words decoded in this thread (:func:`_share`)
 
     def done(chunk):
         """A full chunk, as a checked batch or as an array; the check restarts."""
-        ok = st[MAX_DROP] == 0 and st[MAX_X] < W and st[MAX_Y] < H
-        st[MAX_X] = st[MAX_Y] = st[MAX_DROP] = 0
+        ok = st[CHECK] >= 0
+        st[CHECK] = 0
         return checked_batch(chunk, W, H) if ok else chunk
 
     try:
@@ -236,7 +243,7 @@ def chunks(path: Path, body: int, n: int, sensor) -> Iterator[Union[np.ndarray, 
                 outs = [out] + [pool.take() for _ in range((fill + m) // n)]
                 second = None
                 if mid < m:
-                    st2 = np.zeros(5, np.int64)
+                    st2 = np.zeros(3, np.int64)
                     st2[TIME_HIGH] = time_high_before(words, mid, 0, int(st[TIME_HIGH]))
                     stretches: list = []
                     t_main = time.perf_counter()
@@ -263,10 +270,10 @@ def chunks(path: Path, body: int, n: int, sensor) -> Iterator[Union[np.ndarray, 
                             raise UserError(f"{path}: internal: the EVT2 decoder's two parts do not meet")
                         share = _share(share, mid, t_main, m - mid, t_second)
                         second = None
-                        for c, a_, b_, mx, my, drop, first, last in stretches:
+                        for c, a_, b_, check, first, last in stretches:
                             if b_ > a_:     # its check goes on from the records before it
-                                st[MAX_DROP] = max(st[MAX_DROP], drop, st[LAST_T] - first)
-                                st[MAX_X], st[MAX_Y], st[LAST_T] = max(st[MAX_X], mx), max(st[MAX_Y], my), last
+                                st[CHECK] |= check | (first - st[LAST_T])
+                                st[LAST_T] = last
                             if b_ == n:
                                 item = done(outs[c])
                                 yield item
