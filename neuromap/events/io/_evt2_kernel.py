@@ -44,7 +44,7 @@ from neuromap.errors import UserError
 from neuromap.events import EVENT_DTYPE
 from neuromap.events.io._lend import Batch, checked_batch
 
-#: Bytes read per block (whole words), read ahead with ``posix_fadvise(WILLNEED)``.
+#: Bytes read per block at most (whole words).
 BLOCK_BYTES = 16 << 20
 #: Blocks of at least this many words are decoded in two parts at once (on two or more cores).
 SPLIT_MIN_WORDS = 1 << 16

@@ -45,7 +45,7 @@ import numpy as np
 from neuromap.events import EVENT_DTYPE, copy_events
 from neuromap.events.io._lend import Batch, checked_batch
 
-#: Bytes read per block (even: whole words), and read ahead with ``posix_fadvise(WILLNEED)``.
+#: Bytes read per block (even: whole words).
 BLOCK_BYTES = 8 << 20
 #: Records a vector word may write past the chunk's end (a VECT_12 word with 12 bits set).
 SPILL = 12

@@ -11,7 +11,8 @@ the events are the same whichever reads them and errors name the row:
 
 1. neuromap's own files (header exactly ``t,x,y,p``, rows of plain decimal integers, ``\n`` or
    ``\r\n`` line ends): a numba parser (:func:`~neuromap.events.io._csv_kernel.parse_kernel`)
-   straight into EVENT_DTYPE, 8 MB blocks read ahead with ``posix_fadvise(WILLNEED)``. It stops at
+   straight into EVENT_DTYPE, 8 MB blocks (the kernel's own read-ahead: a ``posix_fadvise(WILLNEED)``
+   for the next block made the cold read of 20 M events 477-567 ms against 400-437 without). It stops at
    the first row it cannot store exactly (another byte, an empty field, a timestamp of 19 digits or
    more, x or y above 65535, a polarity other than 0, 1, -1); measured 20 ms per million events on
    one core, where pyarrow's reader takes 75 (4 M events, this project's 2-core machine, by CPU
@@ -114,9 +115,7 @@ def _fast_chunks(path: Path, n: int, skip_rows: int, state: dict):
         from neuromap.events.io._csv_kernel import parse_kernel
 
         parse = parse_kernel()
-        fd = f.fileno()
         buf = np.empty(FAST_BLOCK + FAST_MAX_ROW, np.uint8)
-        offset = f.tell()     # of buf[have] in the file
         have, final, status = 0, False, 0
         pool = ChunkPool(n)
         out = [pool.take(), 0]      # the chunk being filled, and its rows
@@ -139,11 +138,9 @@ def _fast_chunks(path: Path, n: int, skip_rows: int, state: dict):
         halves = None
         try:
             while not final:
-                _advise(fd, offset + FAST_BLOCK, FAST_BLOCK)     # the next block, read ahead by the kernel
                 got = f.readinto(memoryview(buf)[have:have + FAST_BLOCK])
                 final = got == 0
                 end = have + got
-                offset += got
                 pos, one_pass = 0, True
                 mid = _line_after(buf, end // 2, end) if ex is not None and end >= SPLIT_MIN_BYTES else -1
                 if mid > 0:
@@ -187,13 +184,6 @@ def _line_after(buf: np.ndarray, a: int, end: int) -> int:
     """The index just after the first line end in ``buf[a:min(end, a + FAST_MAX_ROW)]``, or -1."""
     hit = np.flatnonzero(buf[a:min(end, a + FAST_MAX_ROW)] == 10)
     return a + int(hit[0]) + 1 if hit.size else -1
-
-
-def _advise(fd: int, offset: int, length: int) -> None:
-    try:
-        os.posix_fadvise(fd, offset, length, os.POSIX_FADV_WILLNEED)
-    except (AttributeError, OSError):  # pragma: no cover - not on every platform
-        pass
 
 
 def _arrow_chunks(path: Path, skip_rows: int, state: dict):
