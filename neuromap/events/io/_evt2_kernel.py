@@ -154,19 +154,19 @@ def _bad(path, offset: int, word: int) -> UserError:
                      f"the file (the file is damaged)")
 
 
-def _read(f, buf: np.ndarray, offset: int) -> int:
-    """Read the block at ``offset`` (the file's position) of ``f`` into ``buf``: bytes read. No
+def _read(f, buf: np.ndarray) -> int:
+    """Read the next block of ``f`` (from its position) into ``buf``: bytes read. No
     ``posix_fadvise(WILLNEED)`` for the block after it: from the virtual disk that made the cold
     read of the benchmark's 81 MB file 85-91 ms against 51-64 ms with the kernel's own read-ahead
     (the library alone: 59-73 ms), side by side, 2026-12-25."""
     return f.readinto(memoryview(buf).cast("B"))
 
 
-def _second_half(count, decode, words, pos, end, outs, fill, st, stretches, f, nxt, offset):
+def _second_half(count, decode, words, pos, end, outs, fill, st, stretches, f, nxt):
     """The second thread: count the event words before ``pos`` (the first part's events follow
     record ``fill`` of ``outs[0]``), decode ``words[pos:end]`` into the chunks from there on,
     each to its end; append each chunk's part and check to ``stretches``, ``(chunk, from, to,
-    check, first t, last t)``; then read the next block (at ``offset``) into
+    check, first t, last t)``; then read the next block of ``f`` into
     ``nxt``. Returns ``(pos, j, fill, status, seconds, bytes read, (j0, f0))``: where it stopped,
     how long it all took, the next block's size, and where the first part's events end."""
     t0 = time.perf_counter()
@@ -179,7 +179,7 @@ def _second_half(count, decode, words, pos, end, outs, fill, st, stretches, f, n
         stretches.append((j, a, fill, int(st[CHECK]), first, int(st[LAST_T])))
         st[CHECK] = 0
         if status or pos == end:
-            got = _read(f, nxt, offset)
+            got = _read(f, nxt)
             return pos, j, fill, status, time.perf_counter() - t0, got, (j0, f0)
         j, fill = j + 1, 0
 
@@ -233,7 +233,7 @@ def chunks(path: Path, body: int, n: int, sensor) -> Iterator[Union[np.ndarray, 
         with open(path, "rb", buffering=0) as f:
             f.seek(body)
             offset = body         # of the block's first word in the file
-            got = _read(f, bufs[0], offset)
+            got = _read(f, bufs[0])
             while got:
                 words = bufs[0][:got // 4]
                 m = len(words)
@@ -247,7 +247,7 @@ def chunks(path: Path, body: int, n: int, sensor) -> Iterator[Union[np.ndarray, 
                     stretches: list = []
                     t_main = time.perf_counter()
                     second = ex.submit(_second_half, count, decode, words, mid, m, outs, fill, st2, stretches,
-                                       f, bufs[1], offset + got)
+                                       f, bufs[1])
                 try:
                     pos, j = 0, 0
                     while True:       # the first half, in this thread
@@ -281,7 +281,7 @@ def chunks(path: Path, body: int, n: int, sensor) -> Iterator[Union[np.ndarray, 
                         if s2:
                             raise _bad(path, offset + 4 * p2, int(words[p2]))
                     else:
-                        got_next = _read(f, bufs[1], offset + got)
+                        got_next = _read(f, bufs[1])
                     out = outs[j] if fill < n else pool.take()
                     fill %= n
                     del outs

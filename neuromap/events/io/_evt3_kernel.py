@@ -183,10 +183,9 @@ def chunks(path: Path, body: int, n: int, sensor) -> Iterator[Union[np.ndarray, 
     try:
         with open(path, "rb", buffering=0) as f:
             f.seek(body)
-            offset = body
-            got = _read(f, bufs[0], offset)
+            got = _read(f, bufs[0])
             while got:
-                ahead = ex.submit(_read, f, bufs[1], offset + got) if ex is not None else None
+                ahead = ex.submit(_read, f, bufs[1]) if ex is not None else None
                 try:
                     words = bufs[0][:got // 2]
                     pos = 0
@@ -206,8 +205,7 @@ def chunks(path: Path, body: int, n: int, sensor) -> Iterator[Union[np.ndarray, 
                         del item
                 finally:
                     nxt_got = ahead.result() if ahead is not None else None
-                offset += got
-                got = nxt_got if ahead is not None else _read(f, bufs[1], offset)
+                got = nxt_got if ahead is not None else _read(f, bufs[1])
                 bufs.reverse()
     finally:
         if ex is not None:
