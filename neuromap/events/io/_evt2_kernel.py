@@ -204,10 +204,11 @@ def chunks(path: Path, body: int, n: int, sensor) -> Iterator[Union[np.ndarray, 
     other as an EVENT_DTYPE array the registry validates. The events before a damaged word are
     yielded, then UserError names the word.
 
-    Each block's event words are counted first (0.1 ns a word), so that the second half's
-    decoder knows where its first event goes: both halves write straight into the output chunks
-    (the chunk where they meet gets records from both), none is copied. Memory: one block and the
-    chunks its events fill, and what the consumer holds."""
+    A block is decoded in two parts, the first in this thread, the second in another, which
+    counts the first part's event words (0.2 ns a word) to know where its own first event goes:
+    both write straight into the output chunks (the chunk where they meet gets records from
+    both), none is copied. Memory: two blocks, the chunks a block's events fill, and what the
+    consumer holds."""
     from neuromap.events.io import ChunkPool
 
     decode, count = kernel()
