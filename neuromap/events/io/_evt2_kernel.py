@@ -32,9 +32,7 @@ for them, so there is nothing to isolate.
 from __future__ import annotations
 
 import functools
-import os
 import time
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Iterator, Union
 
@@ -43,6 +41,7 @@ import numpy as np
 from neuromap.errors import UserError
 from neuromap.events import EVENT_DTYPE
 from neuromap.events.io._lend import Batch, checked_batch
+from neuromap.events.io._threads import read_block, second_thread
 
 #: Bytes read per block at most (whole words).
 BLOCK_BYTES = 16 << 20
@@ -154,14 +153,6 @@ def _bad(path, offset: int, word: int) -> UserError:
                      f"the file (the file is damaged)")
 
 
-def _read(f, buf: np.ndarray) -> int:
-    """Read the next block of ``f`` (from its position) into ``buf``: bytes read. No
-    ``posix_fadvise(WILLNEED)`` for the block after it: from the virtual disk that made the cold
-    read of the benchmark's 81 MB file 85-91 ms against 51-64 ms with the kernel's own read-ahead
-    (the library alone: 59-73 ms), side by side, 2026-12-25."""
-    return f.readinto(memoryview(buf).cast("B"))
-
-
 def _second_half(count, decode, words, pos, end, outs, fill, st, stretches, f, nxt):
     """The second thread: count the event words before ``pos`` (the first part's events follow
     record ``fill`` of ``outs[0]``), decode ``words[pos:end]`` into the chunks from there on,
@@ -179,7 +170,7 @@ def _second_half(count, decode, words, pos, end, outs, fill, st, stretches, f, n
         stretches.append((j, a, fill, int(st[CHECK]), first, int(st[LAST_T])))
         st[CHECK] = 0
         if status or pos == end:
-            got = _read(f, nxt)
+            got = read_block(f, nxt)
             return pos, j, fill, status, time.perf_counter() - t0, got, (j0, f0)
         j, fill = j + 1, 0
 
@@ -217,8 +208,6 @@ def chunks(path: Path, body: int, n: int, sensor) -> Iterator[Union[np.ndarray, 
     st = np.zeros(3, np.int64)
     block = min(BLOCK_BYTES, 4 * max(SPLIT_MIN_WORDS, 2 * n))      # about two chunks' words a block
     bufs = [np.empty(block // 4, "<u4") for _ in "ab"]   # the block decoded, the next one read
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    ex = ThreadPoolExecutor(1, thread_name_prefix="neuromap-evt2") if cores > 1 else None
     pool = ChunkPool(n)
     pool.KEEP = 4 + len(bufs[0]) // n      # (a block's chunks, and those the consumer holds)
     out, fill = pool.take(), 0
@@ -230,70 +219,66 @@ def chunks(path: Path, body: int, n: int, sensor) -> Iterator[Union[np.ndarray, 
         st[CHECK] = 0
         return checked_batch(chunk, W, H) if ok else chunk
 
-    try:
-        with open(path, "rb", buffering=0) as f:
-            f.seek(body)
-            offset = body         # of the block's first word in the file
-            got = _read(f, bufs[0])
-            while got:
-                words = bufs[0][:got // 4]
-                m = len(words)
-                mid = max(1, int(m * share)) if ex is not None and m >= SPLIT_MIN_WORDS else m
-                # chunks for every word an event (those left empty go back to the pool)
-                outs = [out] + [pool.take() for _ in range((fill + m) // n)]
-                second = None
-                if mid < m:
-                    st2 = np.zeros(3, np.int64)
-                    st2[TIME_HIGH] = time_high_before(words, mid, 0, int(st[TIME_HIGH]))
-                    stretches: list = []
-                    t_main = time.perf_counter()
-                    second = ex.submit(_second_half, count, decode, words, mid, m, outs, fill, st2, stretches,
-                                       f, bufs[1])
-                try:
-                    pos, j = 0, 0
-                    while True:       # the first half, in this thread
-                        pos, fill, status = decode(words, pos, mid, outs[j].view(np.int64), fill, n, st)
-                        if fill == n:   # (full from this part alone: before where the parts meet)
-                            item = done(outs[j])
+    with second_thread("evt2") as ex, open(path, "rb", buffering=0) as f:
+        f.seek(body)
+        offset = body         # of the block's first word in the file
+        got = read_block(f, bufs[0])
+        while got:
+            words = bufs[0][:got // 4]
+            m = len(words)
+            mid = max(1, int(m * share)) if ex is not None and m >= SPLIT_MIN_WORDS else m
+            # chunks for every word an event (those left empty go back to the pool)
+            outs = [out] + [pool.take() for _ in range((fill + m) // n)]
+            second = None
+            if mid < m:
+                st2 = np.zeros(3, np.int64)
+                st2[TIME_HIGH] = time_high_before(words, mid, 0, int(st[TIME_HIGH]))
+                stretches: list = []
+                t_main = time.perf_counter()
+                second = ex.submit(_second_half, count, decode, words, mid, m, outs, fill, st2, stretches,
+                                   f, bufs[1])
+            try:
+                pos, j = 0, 0
+                while True:       # the first half, in this thread
+                    pos, fill, status = decode(words, pos, mid, outs[j].view(np.int64), fill, n, st)
+                    if fill == n:   # (full from this part alone: before where the parts meet)
+                        item = done(outs[j])
+                        yield item
+                        del item
+                        j, fill = j + 1, 0
+                    if status:
+                        raise _bad(path, offset + 4 * pos, int(words[pos]))
+                    if pos == mid:
+                        break
+                if second is not None:
+                    t_main = time.perf_counter() - t_main
+                    j1, f1 = j, fill
+                    p2, j, fill, s2, t_second, got_next, meet = second.result()
+                    if meet != (j1, f1):
+                        raise UserError(f"{path}: internal: the EVT2 decoder's two parts do not meet")
+                    share = _share(share, mid, t_main, m - mid, t_second)
+                    second = None
+                    for c, a_, b_, check, first, last in stretches:
+                        if b_ > a_:     # its check goes on from the records before it
+                            st[CHECK] |= check | (first - st[LAST_T])
+                            st[LAST_T] = last
+                        if b_ == n:
+                            item = done(outs[c])
                             yield item
                             del item
-                            j, fill = j + 1, 0
-                        if status:
-                            raise _bad(path, offset + 4 * pos, int(words[pos]))
-                        if pos == mid:
-                            break
-                    if second is not None:
-                        t_main = time.perf_counter() - t_main
-                        j1, f1 = j, fill
-                        p2, j, fill, s2, t_second, got_next, meet = second.result()
-                        if meet != (j1, f1):
-                            raise UserError(f"{path}: internal: the EVT2 decoder's two parts do not meet")
-                        share = _share(share, mid, t_main, m - mid, t_second)
-                        second = None
-                        for c, a_, b_, check, first, last in stretches:
-                            if b_ > a_:     # its check goes on from the records before it
-                                st[CHECK] |= check | (first - st[LAST_T])
-                                st[LAST_T] = last
-                            if b_ == n:
-                                item = done(outs[c])
-                                yield item
-                                del item
-                        st[TIME_HIGH] = st2[TIME_HIGH]
-                        if s2:
-                            raise _bad(path, offset + 4 * p2, int(words[p2]))
-                    else:
-                        got_next = _read(f, bufs[1])
-                    out = outs[j] if fill < n else pool.take()
-                    fill %= n
-                    del outs
-                finally:
-                    if second is not None:
-                        second.result()        # (the arrays must not change under it)
-                offset += got
-                got = got_next
-                bufs.reverse()
-    finally:
-        if ex is not None:
-            ex.shutdown(wait=True)
+                    st[TIME_HIGH] = st2[TIME_HIGH]
+                    if s2:
+                        raise _bad(path, offset + 4 * p2, int(words[p2]))
+                else:
+                    got_next = read_block(f, bufs[1])
+                out = outs[j] if fill < n else pool.take()
+                fill %= n
+                del outs
+            finally:
+                if second is not None:
+                    second.result()        # (the arrays must not change under it)
+            offset += got
+            got = got_next
+            bufs.reverse()
     if fill:
         yield out[:fill]

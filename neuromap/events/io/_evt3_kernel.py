@@ -35,8 +35,6 @@ words say, and it ends after one pass over the block.
 """
 from __future__ import annotations
 
-import os
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Iterator, Union
 
@@ -44,6 +42,7 @@ import numpy as np
 
 from neuromap.events import EVENT_DTYPE, copy_events
 from neuromap.events.io._lend import Batch, checked_batch
+from neuromap.events.io._threads import read_block, second_thread
 
 #: Bytes read per block (even: whole words).
 BLOCK_BYTES = 8 << 20
@@ -171,44 +170,37 @@ def chunks(path: Path, body: int, n: int, sensor) -> Iterator[Union[np.ndarray, 
     an EVENT_DTYPE array the registry validates. A second thread reads the next block meanwhile.
     Memory: two blocks and a few chunks."""
     from neuromap.events.io import ChunkPool
-    from neuromap.events.io._evt2_kernel import _read
 
     decode = kernel()
     st = np.zeros(10, np.int64)
     pool = ChunkPool(n + SPILL)
     bufs = [np.empty(BLOCK_BYTES // 2, "<u2") for _ in "ab"]   # the block decoded, the next one read
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    ex = ThreadPoolExecutor(1, thread_name_prefix="neuromap-evt3") if cores > 1 else None
     out, fill = pool.take(), 0
-    try:
-        with open(path, "rb", buffering=0) as f:
-            f.seek(body)
-            got = _read(f, bufs[0])
-            while got:
-                ahead = ex.submit(_read, f, bufs[1]) if ex is not None else None
-                try:
-                    words = bufs[0][:got // 2]
-                    pos = 0
-                    while pos < len(words):
-                        pos, fill = decode(words, pos, out.view(np.int64), fill, n, st)
-                        if fill < n:
-                            continue
-                        nxt = pool.take()
-                        copy_events(nxt[:fill - n], out[n:fill])      # a vector word's spill
-                        W, H = sensor()
-                        # (the check counted the spill's records too, which are the next chunk's: strict)
-                        ok = st[MAX_DROP] == 0 and st[MAX_X] < W and st[MAX_Y] < H
-                        item = checked_batch(out[:n], W, H) if ok else out[:n]
-                        _restart(st, nxt[:fill - n])
-                        out, fill = nxt, fill - n
-                        yield item
-                        del item
-                finally:
-                    nxt_got = ahead.result() if ahead is not None else None
-                got = nxt_got if ahead is not None else _read(f, bufs[1])
-                bufs.reverse()
-    finally:
-        if ex is not None:
-            ex.shutdown(wait=True)
+    with second_thread("evt3") as ex, open(path, "rb", buffering=0) as f:
+        f.seek(body)
+        got = read_block(f, bufs[0])
+        while got:
+            ahead = ex.submit(read_block, f, bufs[1]) if ex is not None else None
+            try:
+                words = bufs[0][:got // 2]
+                pos = 0
+                while pos < len(words):
+                    pos, fill = decode(words, pos, out.view(np.int64), fill, n, st)
+                    if fill < n:
+                        continue
+                    nxt = pool.take()
+                    copy_events(nxt[:fill - n], out[n:fill])      # a vector word's spill
+                    W, H = sensor()
+                    # (the check counted the spill's records too, which are the next chunk's: strict)
+                    ok = st[MAX_DROP] == 0 and st[MAX_X] < W and st[MAX_Y] < H
+                    item = checked_batch(out[:n], W, H) if ok else out[:n]
+                    _restart(st, nxt[:fill - n])
+                    out, fill = nxt, fill - n
+                    yield item
+                    del item
+            finally:
+                nxt_got = ahead.result() if ahead is not None else None
+            got = nxt_got if ahead is not None else read_block(f, bufs[1])
+            bufs.reverse()
     if fill:
         yield out[:fill]

@@ -26,7 +26,6 @@ the events are the same whichever reads them and errors name the row:
 """
 from __future__ import annotations
 
-import os
 import re
 from pathlib import Path
 
@@ -37,6 +36,7 @@ from neuromap.errors import UserError
 from neuromap.events import CELEX5_SENSOR, EVENT_DTYPE, Recording, copy_events
 from neuromap.events.io import ChunkPool, Format, Source, register
 from neuromap.events.io._csv_pandas import pandas_chunks as _pandas_chunks
+from neuromap.events.io._threads import second_thread
 
 _META = re.compile(r"#\s*sensor_size=(\d+),(\d+)(?:\s+duration_us=(\d+))?(?:\s+events=(\d+))?")
 FIELDS = ("t", "x", "y", "p")
@@ -104,8 +104,6 @@ def _fast_chunks(path: Path, n: int, skip_rows: int, state: dict):
     ``t,x,y,p`` (then it reads nothing). A block is parsed in two halves at once (split after the
     first line end past its middle; :data:`SPLIT_MIN_BYTES`), the second's rows taken only when the
     first was read to its end: the rows, and the row it stops at, are those of one pass."""
-    from concurrent.futures import ThreadPoolExecutor
-
     with open(path, "rb") as f:
         for _ in range(skip_rows):
             f.readline(FAST_MAX_ROW)
@@ -133,10 +131,8 @@ def _fast_chunks(path: Path, n: int, skip_rows: int, state: dict):
                     yield out[0]
                     out[:] = [pool.take(), 0]
 
-        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-        ex = ThreadPoolExecutor(1, thread_name_prefix="neuromap-csv") if cores > 1 else None
         halves = None
-        try:
+        with second_thread("csv") as ex:
             while not final:
                 got = f.readinto(memoryview(buf)[have:have + FAST_BLOCK])
                 final = got == 0
@@ -171,9 +167,6 @@ def _fast_chunks(path: Path, n: int, skip_rows: int, state: dict):
                     break
                 buf[:end - pos] = buf[pos:end]     # the row cut at the block's end comes first next time
                 have = end - pos
-        finally:
-            if ex is not None:
-                ex.shutdown(wait=True)
     if out[1]:
         state["rows"] += out[1]
         yield out[0][:out[1]]
