@@ -8,10 +8,6 @@ order. Each stripe starts where expelliarmus' sequential decoding has its
 :math:`(j \cdot \mathrm{size})`-th event, with the decoder's state there, so the batches (and the
 errors) are the sequential ones. Measurements: ``benchmarks/README.md`` ("two decoders side by
 side").
-
-AEDAT4 files take the same parent's side (:func:`striped`) with stripes of whole packets instead
-of events: :func:`neuromap.events.io.aedat4.stripes` plans them, and each decoder is fed only its
-own stripes through a pipe (:class:`neuromap.events.io.aedat4.StripeFeed`).
 """
 from __future__ import annotations
 
@@ -74,11 +70,10 @@ def in_page_cache(path, samples: int = 8) -> bool:
         os.close(fd)
 
 
-def striped(kind: str, path, chunk_events: int, size: Union[int, dict], *, source: str, label: str,
+def striped(kind: str, path, chunk_events: int, size: int, *, source: str, label: str,
             wraps32: bool = False, check=None) -> Iterator[Union[dict, np.ndarray, tuple, Batch]]:
     r"""What :func:`~neuromap.events.io._sandbox.stream` yields, decoded by two workers side by
-    side: worker :math:`i` decodes stripes :math:`i, i + 2, \ldots` of ``size`` events (or, for
-    AEDAT4, of the plan :func:`neuromap.events.io.aedat4.stripes` made: groups of whole packets)
+    side: worker :math:`i` decodes stripes :math:`i, i + 2, \ldots` of ``size`` events
     (:func:`decode_stripes` says how each finds its stripes and the decoder's state at their
     start), and the stripes are yielded in turn, so in file order. With ``wraps32`` (DAT), t of
     stripe :math:`j > 0` comes decoded from zero 32-bit wraps and
@@ -103,7 +98,7 @@ def striped(kind: str, path, chunk_events: int, size: Union[int, dict], *, sourc
     try:
         for i, w in enumerate(workers):
             _sandbox._request(w, {"kind": kind, "path": str(path), "chunk": int(chunk_events),
-                                  "stripes": [i, len(workers), size if isinstance(size, dict) else int(size)],
+                                  "stripes": [i, len(workers), int(size)],
                                   **({"check": [int(check[0]), int(check[1]), int(check[2] or 0)]} if check else {})},
                               source, label)
             gens.append(_sandbox._replies(w, source, label, peers=peers))

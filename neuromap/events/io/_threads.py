@@ -16,10 +16,11 @@ def usable_cores() -> int:
 
 
 @contextlib.contextmanager
-def second_thread(name: str) -> Iterator[Optional[ThreadPoolExecutor]]:
-    """One worker thread (``neuromap-NAME``) where the process may use two cores, else None; it is
-    waited for when the block ends, also when a reader's generator is closed half-way."""
-    ex = ThreadPoolExecutor(1, thread_name_prefix=f"neuromap-{name}") if usable_cores() > 1 else None
+def second_thread(name: str, threads: int = 1) -> Iterator[Optional[ThreadPoolExecutor]]:
+    """``threads`` worker threads (``neuromap-NAME``) where the process may use two cores, else
+    None; they are waited for when the block ends, also when a reader's generator is closed
+    half-way."""
+    ex = ThreadPoolExecutor(threads, thread_name_prefix=f"neuromap-{name}") if usable_cores() > 1 else None
     try:
         yield ex
     finally:

@@ -188,7 +188,7 @@ def serve(conn, shm_fd=None) -> None:
         filler = _Filler(slots, chunk) if slots is not None else None
         try:
             decoder = _DECODERS[kind]
-            extra = ({"stripes": tuple(v if isinstance(v, dict) else int(v) for v in req["stripes"]),
+            extra = ({"stripes": tuple(int(v) for v in req["stripes"]),
                       "check": tuple(int(v) for v in req["check"]) if req.get("check") else None}
                      if req.get("stripes") else {})
             items = (decoder(path, chunk, slots=slots, **extra) if getattr(decoder, "direct", False)
@@ -571,21 +571,14 @@ def _to_events(t, x, y, p) -> np.ndarray:
     return out
 
 
-def _decode_aedat4(path: str, chunk: int, slots=None, stripes=None, check=None):
-    """aedat's packets of the file's first event stream; with ``stripes`` = (first, step, plan),
-    only the stripes of ``plan`` this decoder is given (:class:`neuromap.events.io.aedat4.StripeFeed`),
-    each followed by ``{"stripe": j}``."""
+def _decode_aedat4(path: str, chunk: int, slots=None):
+    """aedat's packets of the file's first event stream (for the files neuromap's own kernels do not
+    read: :mod:`neuromap.events.io.aedat4`)."""
     if _aedat is None:
         raise RuntimeError("the 'aedat' package is not installed (pip install aedat)")
-    feed = None
-    if stripes is not None:
-        from neuromap.events.io.aedat4 import StripeFeed
-
-        feed = StripeFeed(path, *stripes)
-    decoder = packets = None
+    decoder = None
     try:
-        decoder = _aedat.Decoder(path) if feed is None else feed.open(_aedat.Decoder)
-        packets = decoder if feed is None else feed.packets(decoder)
+        decoder = _aedat.Decoder(path)
         streams = decoder.id_to_stream()
         info = {str(k): {str(a): (b if isinstance(b, (int, float, str, bool)) else str(b)) for a, b in v.items()}
                 for k, v in streams.items()}
@@ -594,10 +587,7 @@ def _decode_aedat4(path: str, chunk: int, slots=None, stripes=None, check=None):
         if not ids:
             raise ValueError("the file has no event stream")
         sid = ids[0]
-        for packet in packets:
-            if "stripe" in packet:
-                yield packet
-                continue
+        for packet in decoder:
             if packet.get("stream_id") != sid:
                 continue
             ev = packet.get("events")
@@ -606,9 +596,7 @@ def _decode_aedat4(path: str, chunk: int, slots=None, stripes=None, check=None):
             pol = "on" if "on" in ev.dtype.names else "p"
             yield Struct(ev, ("t", "x", "y", pol))
     finally:
-        decoder = packets = None
-        if feed is not None:
-            feed.close()
+        decoder = None
 
 
 _decode_aedat4.direct = True

@@ -1,14 +1,17 @@
-"""AEDAT4 recordings (iniVation DV), decoded by the ``aedat`` package, written by ``dv-processing``.
+"""AEDAT4 recordings (iniVation DV): read by neuromap's own kernels, or the ``aedat`` package; written by ``dv-processing``.
 
-Reading: the ``aedat`` Rust decoder runs in a sandboxed child process (it can abort the process on
-damaged files, see :mod:`neuromap.events.io._worker`). The first event stream of the file is read (its
-packets in file order); its ``width``/``height`` from the stream info give the sensor size (else
-the camera its ``source`` names, :mod:`neuromap.events.io.cameras`, else the events). A
-``neuromapDurationUs`` attribute in the stream's info node (written by :func:`write`) restores the
-recording's duration, and ``neuromapEvents`` (the event count) reveals a file cut at a packet
-boundary. A file of two stripes or more (:data:`STRIPE_BYTES`) that is in the page cache is decoded
-by two decoder processes at once, each fed every other group of packets (:func:`stripes`,
-:class:`StripeFeed`).
+Reading: the header (an IOHeader flatbuffer: compression, where the packet table starts, and an
+XML description of the streams) is read here. A closed file (one with a packet table) whose
+packets are LZ4 frames or uncompressed, and whose description this module reads, is decoded in
+neuromap's process by numba kernels (:mod:`neuromap.events.io._aedat4_kernel` says how and why).
+Any other file (Zstandard packets, a recording never closed, a description this module does not
+read) is decoded by the ``aedat`` Rust decoder in a sandboxed child process (it can abort the
+process on damaged files, see :mod:`neuromap.events.io._worker`), whose errors are then the ones
+reported. Either way the first event stream of the file is read (its packets in file order); its
+``sizeX``/``sizeY`` from the stream info give the sensor size (else the camera its ``source``
+names, :mod:`neuromap.events.io.cameras`, else the events). A ``neuromapDurationUs`` attribute in
+the stream's info node (written by :func:`write`) restores the recording's duration, and
+``neuromapEvents`` (the event count) reveals a file cut at a packet boundary.
 
 Writing: ``dv_processing.io.MonoCameraWriter`` with an event-only configuration (LZ4 compression),
 camera name ``neuromap``, resolution = sensor size. dv-processing 2.0 offers no numpy -> EventStore
@@ -16,16 +19,14 @@ conversion, so events are pushed one by one (about 1 M events/s).
 """
 from __future__ import annotations
 
-import os
 import re
-import signal
 import struct
 from pathlib import Path
 
 from neuromap.errors import UserError
 from neuromap.events import CELEX5_SENSOR, Recording
 from neuromap.events.io import DEFAULT_CHUNK_EVENTS, Format, Source, register
-from neuromap.events.io import _sandbox, _striped, cameras
+from neuromap.events.io import _aedat4_kernel, _sandbox, cameras
 
 MAGIC = b"#!AER-DAT4.0\r\n"
 def _attr_re(key: str):
@@ -54,13 +55,15 @@ _LZ4_MAGIC = b"\x04\x22\x4d\x18"
 
 
 def _header(path: Path):
-    """(compression, dataTablePosition, header length, byte offset of dataTablePosition) from
-    the IOHeader, or None when it cannot be read.
+    """(compression, dataTablePosition, header length, description) from the IOHeader, or None
+    when it cannot be read; the description (the XML of the streams) is None where it is missing
+    or not UTF-8.
 
     aedat does not expose where the packet table starts; neuromap needs it to tell a file cut at a
-    packet boundary from a complete one. The IOHeader is a flatbuffer table (field 0 compression
-    int32, field 1 dataTablePosition int64); it is read here with bounds checks and nothing else.
-    A damaged header is left to aedat to report."""
+    packet boundary from a complete one, and its own kernels need where the packets end. The
+    IOHeader is a flatbuffer table (field 0 compression int32, field 1 dataTablePosition int64,
+    field 2 description string); it is read here with bounds checks and nothing else. A damaged
+    header is left to aedat to report."""
     try:
         with open(path, "rb") as f:
             head = f.read(len(MAGIC) + 4)
@@ -85,9 +88,67 @@ def _header(path: Path):
         if not offs[1] or root + offs[1] + 8 > n:
             return None
         (table,) = struct.unpack_from("<q", hb, root + offs[1])
-        return compression, table, len(MAGIC) + 4 + n, len(MAGIC) + 4 + root + offs[1]
+        description = None
+        if nfields >= 3 and offs[2] and root + offs[2] + 4 <= n:
+            at = root + offs[2] + struct.unpack_from("<I", hb, root + offs[2])[0]
+            if at + 4 <= n:
+                (length,) = struct.unpack_from("<I", hb, at)
+                if at + 4 + length <= n:
+                    try:
+                        description = hb[at + 4:at + 4 + length].decode("utf-8")
+                    except UnicodeDecodeError:
+                        pass
+        return compression, table, len(MAGIC) + 4 + n, description
     except (struct.error, OSError):
         return None
+
+
+_TYPES = {"EVTS": "events", "FRME": "frame", "IMUS": "imus", "TRIG": "triggers"}
+_UINT = re.compile(r"\+?[0-9]+")
+
+
+def _streams(description):
+    """The streams of an AEDAT4 description as ``aedat``'s ``id_to_stream`` gives them (id ->
+    type, and width and height for events and frames), or None where ``aedat`` would refuse the
+    description or this reading of it is not sure to agree (the file is then left to ``aedat``).
+    The rules are ``aedat``'s (its ``aedat_core.rs``): a ``dv`` root, its ``outInfo`` node, one
+    child node per stream named by its id, a ``typeIdentifier`` attribute, and ``sizeX`` / ``sizeY``
+    in the ``info`` node of event and frame streams."""
+    import xml.etree.ElementTree as ET
+
+    if description is None or "<!" in description:     # (no DTDs, entities or comments here)
+        return None
+    try:
+        root = ET.fromstring(description)
+    except ET.ParseError:
+        return None
+    outs = [c for c in root if c.tag == "node" and c.get("name") == "outInfo"] if root.tag == "dv" else []
+    if not outs:
+        return None
+    found = {}
+    for node in outs[0]:
+        if node.tag != "node":
+            continue
+        name = node.get("name", "")
+        kind = [a.text for a in node if a.tag == "attr" and a.get("key") == "typeIdentifier"]
+        if not _UINT.fullmatch(name) or int(name) >= 1 << 32 or int(name) in found or not kind \
+                or kind[0] not in _TYPES:
+            return None
+        stream = {"type": _TYPES[kind[0]]}
+        if kind[0] in ("EVTS", "FRME"):
+            info = [c for c in node if c.tag == "node" and c.get("name") == "info"]
+            if not info:
+                return None
+            for key, field in (("sizeX", "width"), ("sizeY", "height")):
+                v = [a.text for a in info[0] if a.tag == "attr" and a.get("key") == key]
+                if not v or v[0] is None or not _UINT.fullmatch(v[0]) or int(v[0]) > 0xFFFF:
+                    return None
+                stream[field] = int(v[0])
+            source = [a.text for a in info[0] if a.tag == "attr" and a.get("key") == "source"]
+            if source and source[0]:
+                stream["source"] = source[0]
+        found[int(name)] = stream
+    return found or None
 
 
 def _check_complete(path: Path, size: int, fields) -> None:
@@ -126,167 +187,35 @@ def _lz4_frame_end(frame: bytes):
         pos += (size & 0x7FFFFFFF) + block_checksum
 
 
-#: Striped decoding (two decoder processes, :func:`stripes`): packets are grouped into stripes of
-#: at least this many bytes of the file, and a file of fewer than two stripes is decoded by one.
-STRIPE_BYTES = 16 << 20
-#: A file of more packets than this is decoded by one decoder (walking their headers would cost
-#: more than striping gains).
-STRIPE_MAX_PACKETS = 200_000
-
-
-def stripes(path: Path, size: int, fields=()):
-    """How two decoder processes split ``path``: ``{"header": [header length, offset of its
-    dataTablePosition], "stripes": [[start byte, end byte, packets], ...]}``, consecutive groups
-    of whole packets of at least :data:`STRIPE_BYTES` from the header to the packet table; or None
-    when the file should be decoded by one: smaller than two stripes, never closed, not in the page
-    cache (:func:`neuromap.events.io._striped.in_page_cache`: walking the packet headers of a file
-    read from disk took 0.09-0.13 s for the benchmark's 182 MB file, 3 ms from the cache; the
-    sequential decoder reads it in order meanwhile), or its packet headers do not lead exactly to
-    its packet table (a damaged file is left to the sequential decoder, whose errors are the ones
-    reported).
-
-    Why: aedat decodes on one core and cannot seek; but it reads its file strictly in order, so a
-    decoder fed (through a pipe, :class:`StripeFeed`) the header and every other stripe
-    decodes exactly those packets, and the parent takes the two decoders' stripes in turn
-    (:func:`neuromap.events.io._striped.striped`). Measurements: benchmarks/README.md."""
-    if fields == ():    # (not given: read here; open_aedat4 passes the header it already read)
-        fields = _header(path)
-    if fields is None or size < 2 * STRIPE_BYTES:
-        return None
-    _, table, hlen, field = fields
-    if not hlen < table <= size or not _striped.in_page_cache(path):
-        return None
-    out, start, count, pos, total = [], hlen, 0, hlen, 0
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        while pos < table:
-            total += 1
-            if pos + 8 > table or total > STRIPE_MAX_PACKETS:
-                return None
-            head = os.pread(fd, 8, pos)
-            if len(head) != 8:
-                return None
-            pos += 8 + struct.unpack_from("<I", head, 4)[0]
-            count += 1
-            if pos - start >= STRIPE_BYTES:
-                out.append([start, pos, count])
-                start, count = pos, 0
-    finally:
-        os.close(fd)
-    if pos != table:
-        return None
-    if count:
-        out.append([start, pos, count])
-    return {"header": [hlen, field], "stripes": out} if len(out) >= 2 else None
-
-
-class StripeFeed:
-    """The decoder process's side of striped decoding (:func:`stripes`): stripes ``first``,
-    ``first + step``, ... of ``plan``. A forked feeder process writes the file's header (its
-    dataTablePosition set to the end of what is fed, so that the stream is a well-formed file of
-    those packets) and those stripes' bytes (``os.splice``: no copy through user space) into a pipe; the
-    decoder reads the pipe (:meth:`open`), and :meth:`packets` yields its packets with
-    ``{"stripe": j}`` after stripe j's. (A process, not a thread: aedat holds the GIL while it
-    waits for the pipe.)"""
-
-    def __init__(self, path: str, first: int, step: int, plan: dict):
-        self.hlen, self.field = (int(v) for v in plan["header"])
-        self.mine = [(j, int(a), int(b), int(k)) for j, (a, b, k) in enumerate(plan["stripes"])
-                     if j % step == first]
-        fd = os.open(path, os.O_RDONLY)
-        try:
-            self.r, w = os.pipe()
-            self.pid = os.fork()
-            if self.pid == 0:           # the feeder: nothing but system calls, then _exit
-                code = 1
-                try:
-                    os.close(self.r)
-                    self._feed(fd, w)
-                    code = 0
-                finally:
-                    os._exit(code)
-            os.close(w)
-            try:        # a handle that cannot name another process once this one is reaped
-                self.pidfd = os.pidfd_open(self.pid)
-            except (AttributeError, OSError):
-                self.pidfd = None   # (already gone, or no pidfd here: then it is not signalled)
-        finally:
-            os.close(fd)
-
-    def _feed(self, fd: int, w: int) -> None:
-        head = bytearray(os.pread(fd, self.hlen, 0))
-        struct.pack_into("<q", head, self.field, self.hlen + sum(b - a for _, a, b, _ in self.mine))
-        view = memoryview(head)
-        while view:
-            view = view[os.write(w, view):]
-        for _, a, b, _ in self.mine:
-            while a < b:
-                k = os.splice(fd, w, b - a, offset_src=a)
-                if k <= 0:          # the file is shorter than when it was planned: the decoder
-                    return          # then reports the pipe's early end
-                a += k
-
-    def open(self, decoder):
-        """``decoder`` (``aedat.Decoder``) on the pipe."""
-        try:
-            return decoder(f"/proc/self/fd/{self.r}")
-        finally:
-            os.close(self.r)    # (the decoder has its own descriptor of the pipe)
-            self.r = None
-
-    def packets(self, dec):
-        for j, _, _, k in self.mine:
-            for _ in range(k):
-                packet = next(dec, None)
-                if packet is None:
-                    raise ValueError("the AEDAT4 decoder ended before the end of its stripe")
-                yield packet
-            yield {"stripe": j}
-
-    def close(self) -> None:
-        """Once the decoder is gone (its end of the pipe closed): the feeder is stopped."""
-        if self.r is not None:
-            os.close(self.r)
-            self.r = None
-        if self.pidfd is not None:     # done, or blocked on a pipe nobody reads any more
-            try:
-                signal.pidfd_send_signal(self.pidfd, signal.SIGKILL)
-            except OSError:
-                pass
-            os.close(self.pidfd)
-            self.pidfd = None
-        try:    # (reaped by the kernel where the decoder process ignores SIGCHLD, as its zygote does)
-            os.waitpid(self.pid, os.WNOHANG)
-        except ChildProcessError:
-            pass
-
-
 def open_aedat4(path: Path) -> Source:
     size = path.stat().st_size
     if size < len(MAGIC) + 4:
         raise UserError(f"{path}: truncated AEDAT4 file ({size} bytes)")
     fields = _header(path)
     _check_complete(path, size, fields)
-    plan = stripes(path, size, fields)
-    if plan is not None:
-        gen = _striped.striped("aedat4", path, DEFAULT_CHUNK_EVENTS, plan, source=str(path), label="AEDAT4")
-    else:
+    streams = None
+    if fields is not None and fields[0] in (0, 1, 2) and fields[2] <= fields[1] <= size:
+        streams = _streams(fields[3])
+    gen = None
+    if streams is None:     # left to aedat, in the sandbox
         gen = _sandbox.stream("aedat4", path, DEFAULT_CHUNK_EVENTS, source=str(path), label="AEDAT4")
-    try:
-        first = next(gen)
-    except StopIteration:
-        raise UserError(f"{path}: the AEDAT4 decoder returned nothing") from None
-    if not isinstance(first, dict) or "streams" not in first:
-        gen.close()
-        raise UserError(f"{path}: internal: AEDAT4 decoder sent no stream table")
-    streams = first["streams"]
-    events = [(int(k), v) for k, v in streams.items() if v.get("type") == "events"]
+        try:
+            first = next(gen)
+        except StopIteration:
+            raise UserError(f"{path}: the AEDAT4 decoder returned nothing") from None
+        if not isinstance(first, dict) or "streams" not in first:
+            gen.close()
+            raise UserError(f"{path}: internal: AEDAT4 decoder sent no stream table")
+        streams = {int(k): v for k, v in first["streams"].items()}
+    events = [(k, v) for k, v in streams.items() if v.get("type") == "events"]
     if not events:
-        gen.close()
+        if gen is not None:
+            gen.close()
         raise UserError(f"{path}: the AEDAT4 file has no event stream (streams: "
                         f"{', '.join(sorted({v.get('type', '?') for v in streams.values()})) or 'none'})")
     sid, info = min(events)
-    meta = {"source": str(path), "encoding": "aedat4", "stream_id": sid}
+    meta = {"source": str(path), "encoding": "aedat4", "stream_id": sid,
+            "decoder": "aedat (sandboxed)" if gen is not None else "neuromap"}
     try:
         sensor, from_file = (int(info["width"]), int(info["height"])), True
     except (KeyError, TypeError, ValueError):
@@ -298,13 +227,17 @@ def open_aedat4(path: Path) -> Source:
     duration, count = _stored(path)
 
     def chunks(n: int):
+        if gen is None:
+            yield from _aedat4_kernel.chunks(path, fields[2], fields[1], sid, list(streams), fields[0], n,
+                                             lambda: src.sensor_size)
+            return
         for item in gen:
             if not isinstance(item, dict):
                 yield item
 
-    return Source("aedat4", path, sensor, chunks, sensor_from_file=from_file, duration_us=duration,
-                  meta=meta, close=gen.close,
-                  n_events_stored=count)
+    src = Source("aedat4", path, sensor, chunks, sensor_from_file=from_file, duration_us=duration,
+                 meta=meta, close=gen.close if gen is not None else (lambda: None), n_events_stored=count)
+    return src
 
 
 def _dv():
