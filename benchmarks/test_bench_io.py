@@ -174,6 +174,17 @@ def _drop_cache(p: Path) -> None:
         os.close(fd)
 
 
+def _read_file(p: Path) -> float:
+    """Seconds to read ``p`` start to end in 8 MB reads and do nothing with it: the floor of a cold
+    read from this machine's disk, measured in the same round as the readers."""
+    buf = bytearray(8 << 20)
+    t0 = time.perf_counter()
+    with open(p, "rb", buffering=0) as f:
+        while f.readinto(buf):
+            pass
+    return time.perf_counter() - t0
+
+
 def _cpu_s() -> float:
     """CPU seconds used so far by this process and by its (idle, reusable) decoder processes."""
     import resource
@@ -212,7 +223,7 @@ def test_read_speed_against_library(benchmark, files, ext, capsys):
     first = next(io.iter_chunks(p, chunk_events=1000))
     np.testing.assert_array_equal(first, rec.events[:1000])
     _neuromap(p)                     # numba kernels compiled/loaded, decoder process started
-    times = {k: [] for k in ("nm_cold", "lib_cold", "nm_warm", "lib_warm")}
+    times = {k: [] for k in ("nm_cold", "lib_cold", "nm_warm", "lib_warm", "disk_cold")}
     cpu = {"nm": [], "lib": []}      # warm reads: CPU seconds, this process + its decoder processes
 
     order = [("nm", _neuromap, (p,)), ("lib", _library, (ext, p))]
@@ -224,6 +235,8 @@ def test_read_speed_against_library(benchmark, files, ext, capsys):
             _drop_cache(p)
             times[f"{who}_cold"].append(_timed(fn, *args))
             times[f"{who}_warm"].append(_timed(fn, *args, cpu=cpu[who]))
+        _drop_cache(p)
+        times["disk_cold"].append(_read_file(p))
         order.reverse()
 
     benchmark.pedantic(one_round, rounds=ROUNDS, iterations=1)
@@ -241,7 +254,8 @@ def test_read_speed_against_library(benchmark, files, ext, capsys):
     benchmark.extra_info["cpu_ratio_warm"] = cpu_ratio
     _report(capsys, f"{ext:<12} {p.stat().st_size / 1e6:7.0f} MB  neuromap cold {speed['nm_cold']:6.1f} warm "
                     f"{speed['nm_warm']:6.1f} M ev/s | {LIBRARY[ext]:<12} cold {speed['lib_cold']:6.1f} warm "
-                    f"{speed['lib_warm']:6.1f} | library/neuromap time: cold {ratio['cold']:.2f}, warm "
+                    f"{speed['lib_warm']:6.1f} | the file read alone cold {speed['disk_cold']:6.1f} "
+                    f"| library/neuromap time: cold {ratio['cold']:.2f}, warm "
                     f"{ratio['warm']:.2f} (target >= 0.80; rounds cold {_span(pairs['cold'])}, warm "
                     f"{_span(pairs['warm'])}; medians' ratio {unpaired['cold']:.2f} / {unpaired['warm']:.2f}); "
                     f"CPU time (warm, decoder process included) "

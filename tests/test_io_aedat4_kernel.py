@@ -292,24 +292,44 @@ def _frame(data: bytes, stored=True, bd=0x70, content=False) -> bytes:
     return head + struct.pack("<I", len(data) | (0x80000000 if stored else 0)) + data + b"\0\0\0\0"
 
 
-def test_a_flatbuffer_whose_table_lies_past_the_peek(tmp_path):
-    """A packet whose event count lies past the first PEEK bytes of its flatbuffer is counted
-    from the whole of it; stored LZ4 blocks and a content size are read."""
-    ev = _events(3000, seed=7)
-    f = _write(tmp_path / "base.aedat4", ev[:10], every=10)
+def _crafted(tmp_path, frames) -> "Path":
+    """A file dv-processing wrote, its one packet replaced by ``frames`` (event packets of stream 0)
+    and its packet table's position moved to match."""
+    f = _write(tmp_path / "base.aedat4", _events(10), every=10)
     data = f.read_bytes()
     (pos, sid, size), = _packets(f)
-    parts = [ev[:1000], ev[1000:2500], ev[2500:]]
-    blob = b"".join(struct.pack("<iI", sid, len(fr)) + fr for fr in
-                    (_frame(_fb(parts[0], pad=200)), _frame(_fb(parts[1]), content=True), _frame(_fb(parts[2], pad=8))))
+    blob = b"".join(struct.pack("<iI", sid, len(fr)) + fr for fr in frames)
     out = bytearray(data[:pos] + blob + data[pos + 8 + size:])
     comp, table, hlen, _ = aedat4._header(f)
     field = out.index(struct.pack("<q", table), 14)      # the IOHeader's dataTablePosition
     struct.pack_into("<q", out, field, table - (8 + size) + len(blob))
     g = tmp_path / "crafted.aedat4"
     g.write_bytes(bytes(out))
+    return g
+
+
+def test_a_flatbuffer_whose_table_lies_past_the_peek(tmp_path):
+    """A packet whose event count lies past the first PEEK bytes of its flatbuffer is counted
+    from the whole of it; stored LZ4 blocks and a content size are read."""
+    ev = _events(3000, seed=7)
+    parts = [ev[:1000], ev[1000:2500], ev[2500:]]
+    g = _crafted(tmp_path, [_frame(_fb(parts[0], pad=200)), _frame(_fb(parts[1]), content=True),
+                            _frame(_fb(parts[2], pad=8))])
     np.testing.assert_array_equal(np.concatenate(_chunks(g, 700)), ev)
     np.testing.assert_array_equal(_aedat(g), ev)        # aedat reads the crafted file the same
+
+
+def test_packet_scratch_is_asked_of_the_memory_budget(tmp_path):
+    """A packet larger than the scratch kept (1 MB) gets a larger one only within --max-memory."""
+    from neuromap import memory
+
+    ev = _events(100_000, seed=10)
+    g = _crafted(tmp_path, [_frame(_fb(ev[:90_000])), _frame(_fb(ev[90_000:]))])
+    with memory.limited(2 << 20), pytest.raises(UserError, match="decompressing the AEDAT4 packet of 1,440,032 bytes"):
+        for _ in io.iter_chunks(g):
+            pass
+    with memory.limited(8 << 20):
+        np.testing.assert_array_equal(np.concatenate(_chunks(g, 1 << 20)), ev)
 
 
 # ------------------------------------------------------------------- LZ4 against its format
@@ -405,3 +425,4 @@ def test_recordings_written_by_neuromap_read_back(tmp_path):
     r = io.read_recording(f)
     np.testing.assert_array_equal(r.events, ev)
     assert r.sensor_size == SENSOR and r.duration_us == 6_000_000
+

@@ -44,6 +44,7 @@ from typing import Iterator, Union
 
 import numpy as np
 
+from neuromap import memory
 from neuromap.errors import UserError
 from neuromap.events.io._lend import Batch, checked_batch
 from neuromap.events.io._threads import second_thread
@@ -53,7 +54,7 @@ ERRORS = {
     -1: "its LZ4 data is damaged",
     -2: "it is not an LZ4 frame",
     -3: "its LZ4 frame uses a dictionary or a version this reader does not know",
-    -4: "it decompresses to more than its LZ4 frame allows",
+    -4: "it decompresses to more than its LZ4 frame or its flatbuffer's size prefix allows",
     -5: "its events flatbuffer is damaged",
     -6: "its events flatbuffer has no events vector",
     -7: "its event count differs between two reads (internal)",
@@ -177,9 +178,10 @@ def chunks(path: Path, start: int, end: int, sid: int, ids, compression: int, n:
         nonlocal out, fill, chk
         counts = [int(c) for c in meta[:k, 2]]
         need = int(meta[:k, 3].max()) + 16 if k and compression else 0
-        for j in (0, 1):
-            if len(scratch[j]) < need:
-                scratch[j] = np.empty(need, np.uint8)
+        if len(scratch[0]) < need:
+            memory.check(2 * need, f"decompressing the AEDAT4 packet of {need - 16:,} bytes at byte "
+                                   f"{base + int(meta[int(np.argmax(meta[:k, 3])), 0]) - 8} of {path}")
+            scratch[:] = [np.empty(need, np.uint8), np.empty(need, np.uint8)]
         i = skip = 0
         while i < k:
             i1, last, events, i_next, skip_next = _units(counts, i, skip, n - fill)
@@ -213,6 +215,7 @@ def chunks(path: Path, start: int, end: int, sid: int, ids, compression: int, n:
         a = pos + 8
         size = int(window[pos + 4:pos + 8].view("<u4")[0])
         need = int(kern["frame_bound"](window, a, a + size))
+        memory.check(need, f"decompressing the AEDAT4 packet of {need:,} bytes at byte {base + pos} of {path}")
         big = np.empty(need + 16, np.uint8)
         got = int(kern["lz4_frame"](window, a, a + size, big, len(big)))
         if got < 0:

@@ -276,7 +276,7 @@ def events_at(b, length, full):  # pragma: no cover - compiled
 def scan(data, pos, end, k, sid, ids, compression, meta, tmp):  # pragma: no cover - compiled
     """Walk the packets of data[pos:end], adding a row to ``meta`` (from row k) for each event
     packet of stream ``sid``: its data's offset, byte count, events and the bytes its
-    decompression may need. Returns (position of the first packet not walked, rows, status):
+    decompression may need (its LZ4 blocks' sizes, at most its flatbuffer's size prefix). Returns (position of the first packet not walked, rows, status):
     status 0 at a packet not whole in the window (or the window's end), 1 when meta is full,
     -12 at a packet whose count lies past its first PEEK bytes (the caller counts it), -9 at a
     stream id not in ``ids``, another code < 0 at a damaged packet. ``tmp``: PEEK plus the
@@ -306,6 +306,8 @@ def scan(data, pos, end, k, sid, ids, compression, meta, tmp):  # pragma: no cov
                 got = lz4_frame(data, a, a + size, tmp, PEEK)
                 if got < 0:
                     return pos, k, got
+                if got >= 4:        # no more than its flatbuffer's size prefix says
+                    need = min(need, 4 + u32(tmp, 0))
                 off, n = events_at(tmp, got, got < PEEK)     # (got < PEEK: the frame ended)
                 if n >= 0 and off + 16 * n > need:
                     return pos, k, -5
@@ -336,7 +338,8 @@ def decode(data, meta, i0, i1, skip, last, out, fill, scratch, compression, st):
             off, n = events_at(data[a:a + size], size, True)
             off += a
         else:
-            got = lz4_frame(data, a, a + size, scratch, scratch.shape[0])
+            room = min(scratch.shape[0], meta[i, 3] + 16)      # (the packet's own bound)
+            got = lz4_frame(data, a, a + size, scratch[:room], room)
             if got < 0:
                 st[0] = i
                 return got
