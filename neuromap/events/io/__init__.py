@@ -10,7 +10,9 @@ csv         .csv                   numba parser (neuromap's own  / plain text   
                                    rows), pyarrow, pandas
 hdf5        .h5 .hdf5 .hdf         h5py (sandboxed): ``events/   / h5py (plain    attrs / ``geometry``
                                    {t,x,y,p}`` or ``CD/events``    or Metavision)
-aedat4      .aedat4                ``aedat`` (sandboxed)         / dv-processing   stream info
+aedat4      .aedat4                numba kernels (neuromap's     / dv-processing   stream info
+                                   own, LZ4 or none), ``aedat``
+                                   (sandboxed: Zstandard, other)
 dat         .dat                   ``expelliarmus`` (sandboxed)  / expelliarmus    ``% Width/Height``
 raw         .raw  (EVT2, EVT3)     numba kernels (neuromap's     / expelliarmus    ``% geometry`` /
                                    own, in process)                (EVT2 only)     ``% format``
@@ -23,8 +25,9 @@ abort the interpreter or loop forever on some damaged files, so they run in a di
 process (:mod:`neuromap.events.io._sandbox`), which hands the events over in shared memory (HDF5
 and expelliarmus decode straight into it, and a full chunk of expelliarmus' records, which have
 EVENT_DTYPE's layout, is checked in place and yielded as it lies: :mod:`neuromap.events.io._lend`);
-numpy (npz), the CSV readers and neuromap's EVT 2.0 and EVT 3.0 kernels
-(:mod:`neuromap.events.io._evt2_kernel`, :mod:`~neuromap.events.io._evt3_kernel`) run in process. neuromap's own writers store
+numpy (npz), the CSV readers and neuromap's EVT 2.0, EVT 3.0 and AEDAT4 kernels
+(:mod:`neuromap.events.io._evt2_kernel`, :mod:`~neuromap.events.io._evt3_kernel`,
+:mod:`~neuromap.events.io._aedat4_kernel`) run in process. neuromap's own writers store
 the event count in the file (header line, stream attribute, CSV comment), so that a file cut at a
 record boundary is reported as truncated; for other files such a cut cannot be seen.
 

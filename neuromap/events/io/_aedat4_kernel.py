@@ -63,9 +63,13 @@ ERRORS = {
 }
 #: Bytes of a packet decompressed to find its event count (as :mod:`~neuromap.events.io._aedat4_lz4` has it).
 PEEK = 64
-#: The check state's entries (an int64 array per half): the largest x, y and polarity byte
-#: written, the largest step back in time, the first and last t, and whether any event was written.
-MAX_X, MAX_Y, MAX_P, MAX_DROP, FIRST_T, LAST_T, ANY = range(7)
+#: The check state's entries (an int64 array per half): the or of (W - 1 - x) | (H - 1 - y) |
+#: (t - t_before) over the records written (negative exactly when one is outside the sensor or
+#: earlier than the record before it: one or a record instead of three max-reductions, as the
+#: EVT 2.0 kernel does), the last t written, and the packet an error was found in.
+CHECK, LAST_T, BAD_PACKET = range(3)
+#: The last t "before" a range's first record: no t a record may hold is earlier.
+_BEFORE = -(1 << 62)
 
 def kernels() -> dict:
     """The compiled kernels of :mod:`neuromap.events.io._aedat4_lz4` (numba is imported here, on
@@ -100,25 +104,23 @@ def _pread(fd: int, buf: np.ndarray, at: int) -> int:
 
 
 class _Check:
-    """The check of the records written into one output chunk so far (the halves' states merged)."""
+    """The check of the records written into one output chunk so far: the halves' checks, and
+    the steps in time where one range of records follows another."""
 
-    __slots__ = ("mx", "my", "mp", "drop", "last", "any")
+    __slots__ = ("acc", "last")
 
     def __init__(self):
-        self.mx = self.my = self.mp = self.drop = 0
-        self.last, self.any = 0, False
+        self.acc, self.last = 0, None
 
-    def merge(self, st: np.ndarray) -> None:
-        if not st[ANY]:
-            return
-        if self.any:
-            self.drop = max(self.drop, self.last - int(st[FIRST_T]))
-        self.mx, self.my = max(self.mx, int(st[MAX_X])), max(self.my, int(st[MAX_Y]))
-        self.mp, self.drop = max(self.mp, int(st[MAX_P])), max(self.drop, int(st[MAX_DROP]))
-        self.last, self.any = int(st[LAST_T]), True
+    def merge(self, st: np.ndarray, first_t: int) -> None:
+        """A range of records whose check is ``st`` and whose first t is ``first_t``."""
+        if self.last is not None:
+            self.acc |= first_t - self.last
+        self.acc |= int(st[CHECK])
+        self.last = int(st[LAST_T])
 
-    def ok(self, W: int, H: int) -> bool:
-        return self.drop <= 0 and self.mx < W and self.my < H and self.mp <= 1
+    def ok(self) -> bool:
+        return self.acc >= 0
 
 
 def _units(counts: np.ndarray, i: int, skip: int, room: int):
@@ -154,7 +156,8 @@ def chunks(path: Path, start: int, end: int, sid: int, ids, compression: int, n:
     meta = np.zeros((META_ROWS, 4), np.int64)
     tmp = np.empty(_TMP_BYTES if compression else 16, np.uint8)
     scratch = [np.empty(1 << 20, np.uint8), np.empty(1 << 20, np.uint8)]
-    states = [np.zeros(7, np.int64), np.zeros(7, np.int64)]
+    states = [np.zeros(3, np.int64), np.zeros(3, np.int64)]
+    W, H = sensor()     # (the check's sensor: the file's, or the one the command line gives)
     bufs = [np.empty(CARRY_BYTES + BLOCK_BYTES, np.uint8) for _ in "ab"]
     out, fill, chk = pool.take(), 0, _Check()
 
@@ -166,12 +169,16 @@ def chunks(path: Path, start: int, end: int, sid: int, ids, compression: int, n:
         """Packets a..b-1 of meta into out from record ``at`` (``events`` of them), with scratch
         and state j."""
         st = states[j]
-        st[:] = 0
-        r = decode(window, meta, a, b, skip, last, out.view(np.int64), at, scratch[j], compression, st)
+        st[CHECK], st[LAST_T], st[BAD_PACKET] = 0, _BEFORE, 0
+        r = decode(window, meta, a, b, skip, last, out.view(np.int64), at, scratch[j], compression, st, W, H)
         if r < 0:
-            fail(int(r), base + int(meta[int(st[0]), 0]) - 8)
+            fail(int(r), base + int(meta[int(st[BAD_PACKET]), 0]) - 8)
         if r != at + events:
             fail(-7, base + int(meta[a, 0]) - 8)
+
+    def merge(j: int, at: int, events: int) -> None:
+        if events:
+            chk.merge(states[j], int(out["t"][at]))
 
     def emit(window, base, k, ex):
         """meta's k event packets into the output chunks; full ones yielded."""
@@ -196,16 +203,15 @@ def chunks(path: Path, start: int, end: int, sid: int, ids, compression: int, n:
                     run(window, base, i, m, skip, -1, fill, half, 0)
                 finally:
                     other.result()
-                chk.merge(states[0])
-                chk.merge(states[1])
+                merge(0, fill, half)
+                merge(1, fill + half, events - half)
             else:
                 run(window, base, i, i1, skip, last, fill, events, 0)
-                chk.merge(states[0])
+                merge(0, fill, events)
             fill += events
             i, skip = i_next, skip_next
             if fill == n:
-                W, H = sensor()
-                item = checked_batch(out, W, H) if chk.ok(W, H) else out
+                item = checked_batch(out, W, H) if chk.ok() else out
                 out, fill, chk = pool.take(), 0, _Check()
                 yield item
                 del item

@@ -44,6 +44,34 @@ def u32(b, i):  # pragma: no cover - compiled
     return np.int64(b[i]) | (np.int64(b[i + 1]) << 8) | (np.int64(b[i + 2]) << 16) | (np.int64(b[i + 3]) << 24)
 
 
+@nb.njit(cache=True, nogil=True, boundscheck=False, inline="always")
+def more(src, s, send, n):  # pragma: no cover - compiled
+    """A length of 15 or more: ``n`` plus the bytes from ``src[s]`` on while they are 255, and the
+    first that is not: (length, next s), or (-1, s) where the block ends first."""
+    while s < send:
+        b = np.int64(src[s])
+        s += 1
+        n += b
+        if b != 255:
+            return n, s
+    return np.int64(-1), s
+
+
+@nb.njit(cache=True, nogil=True, boundscheck=False, inline="always")
+def copy(src, s, dst, d, k):  # pragma: no cover - compiled
+    """``dst[d:d + k] = src[s:s + k]``, 8 bytes at a time where 8 more lie inside both arrays.
+    ``src`` may be ``dst`` with ``s + 8 <= d`` (an LZ4 match at an offset of 8 or more: each 8
+    bytes read were written before)."""
+    if s + k <= src.shape[0] - 8 and d + k <= dst.shape[0] - 8:
+        i = 0
+        while i < k:
+            store_u64(dst, d + i, load_u64(src, s + i))
+            i += 8
+    else:
+        for i in range(k):
+            dst[d + i] = src[s + i]
+
+
 @jit
 def lz4_block(src, s, send, dst, d, dend, stop):  # pragma: no cover - compiled
     """Decode the LZ4 block src[s:send] into dst from d (the output before d is its history):
@@ -82,27 +110,16 @@ def lz4_block(src, s, send, dst, d, dend, stop):  # pragma: no cover - compiled
         s += 1
         ll = token >> 4
         if ll == 15:
-            while True:
-                if s >= send:
-                    return -1
-                b = np.int64(src[s])
-                s += 1
-                ll += b
-                if b != 255:
-                    break
+            ll, s = more(src, s, send, ll)
+            if ll < 0:
+                return -1
         if ll > send - s or ll > dend - d:
             return -1
         if ll <= 16 and s + 16 <= wide_src and d + 16 <= wide_dst:   # most: two stores
             store_u64(dst, d, load_u64(src, s))
             store_u64(dst, d + 8, load_u64(src, s + 8))
-        elif s + ll <= wide_src and d + ll <= wide_dst:
-            i = 0
-            while i < ll:
-                store_u64(dst, d + i, load_u64(src, s + i))
-                i += 8
         else:
-            for i in range(ll):
-                dst[d + i] = src[s + i]
+            copy(src, s, dst, d, ll)
         s += ll
         d += ll
         if s >= send:           # the last sequence has literals only
@@ -115,14 +132,9 @@ def lz4_block(src, s, send, dst, d, dend, stop):  # pragma: no cover - compiled
             return -1
         ml = token & 15
         if ml == 15:
-            while True:
-                if s >= send:
-                    return -1
-                b = np.int64(src[s])
-                s += 1
-                ml += b
-                if b != 255:
-                    break
+            ml, s = more(src, s, send, ml)
+            if ml < 0:
+                return -1
         ml += 4
         if ml > dend - d:
             return -1
@@ -131,11 +143,8 @@ def lz4_block(src, s, send, dst, d, dend, stop):  # pragma: no cover - compiled
             store_u64(dst, d, load_u64(dst, m))
             store_u64(dst, d + 8, load_u64(dst, m + 8))
             store_u64(dst, d + 16, load_u64(dst, m + 16))
-        elif off >= 8 and d + ml <= wide_dst:
-            i = 0
-            while i < ml:
-                store_u64(dst, d + i, load_u64(dst, m + i))
-                i += 8
+        elif off >= 8:
+            copy(dst, m, dst, d, ml)
         else:
             for i in range(ml):
                 dst[d + i] = dst[m + i]
@@ -145,42 +154,59 @@ def lz4_block(src, s, send, dst, d, dend, stop):  # pragma: no cover - compiled
     return d
 
 
+@nb.njit(cache=True, nogil=True, boundscheck=False, inline="always")
+def frame_header(src, s, send):  # pragma: no cover - compiled
+    """The LZ4 frame header at src[s:send]: (position of its first block, the largest block,
+    its flags, its content size or -1), or (an error code < 0, 0, 0, -1)."""
+    none = np.int64(0)
+    if send - s < 7:
+        return np.int64(-2), none, none, np.int64(-1)
+    if src[s] != 0x04 or src[s + 1] != 0x22 or src[s + 2] != 0x4D or src[s + 3] != 0x18:
+        return np.int64(-2), none, none, np.int64(-1)
+    flg = np.int64(src[s + 4])
+    bd = np.int64(src[s + 5])
+    if (flg >> 6) != 1 or (flg & 0x03) != 0 or (bd & 0x8F) != 0 or ((bd >> 4) & 7) < 4:
+        return np.int64(-3), none, none, np.int64(-1)
+    block_max = np.int64(1) << (8 + 2 * ((bd >> 4) & 7))
+    if flg & 0x08:
+        if send - s < 15:
+            return np.int64(-2), none, none, np.int64(-1)
+        return s + 15, block_max, flg, u32(src, s + 6) | (u32(src, s + 10) << 32)
+    return s + 7, block_max, flg, np.int64(-1)
+
+
+@nb.njit(cache=True, nogil=True, boundscheck=False, inline="always")
+def block_at(src, pos, send, block_max):  # pragma: no cover - compiled
+    """The block whose size word is at src[pos]: (its size, whether it is stored, its data's
+    position); size 0 at the end mark, -1 where the frame is cut or the block too large."""
+    if send - pos < 4:
+        return np.int64(-1), False, pos
+    size = u32(src, pos)
+    stored = (size & 0x80000000) != 0
+    size &= 0x7FFFFFFF
+    if size > block_max or size > send - pos - 4:
+        return np.int64(-1), stored, pos
+    return size, stored, pos + 4
+
+
 @jit
 def lz4_frame(src, s, send, dst, stop):  # pragma: no cover - compiled
     """Decode the LZ4 frame src[s:send] into dst (bytes written, or < 0), stopping early once
     stop bytes are out. dst must be 16 bytes longer than the largest output allowed."""
-    if send - s < 7:
-        return -2
-    if src[s] != 0x04 or src[s + 1] != 0x22 or src[s + 2] != 0x4D or src[s + 3] != 0x18:
-        return -2
-    flg = np.int64(src[s + 4])
-    bd = np.int64(src[s + 5])
-    if (flg >> 6) != 1 or (flg & 0x03) != 0 or (bd & 0x8F) != 0 or ((bd >> 4) & 7) < 4:
-        return -3
-    block_max = np.int64(1) << (8 + 2 * ((bd >> 4) & 7))
-    pos = s + 7
-    content = np.int64(-1)
-    if flg & 0x08:
-        if send - s < 15:
-            return -2
-        content = u32(src, s + 6) | (u32(src, s + 10) << 32)
-        pos += 8
+    pos, block_max, flg, content = frame_header(src, s, send)
+    if pos < 0:
+        return pos
     bcs = 4 if flg & 0x10 else 0
     dend = dst.shape[0] - 16
     d = np.int64(0)
     while True:
-        if send - pos < 4:
+        size, stored, pos = block_at(src, pos, send, block_max)
+        if size < 0:
             return -1
-        size = u32(src, pos)
-        pos += 4
-        if size == 0:
+        if size == 0 and not stored:
             if content >= 0 and d != content and d < stop:
                 return -8
             return d
-        stored = size & 0x80000000
-        size &= 0x7FFFFFFF
-        if size > block_max or size > send - pos:
-            return -1
         if stored:
             k = min(size, dend - d)
             if k < size and d + k < stop:
@@ -201,27 +227,17 @@ def lz4_frame(src, s, send, dst, stop):  # pragma: no cover - compiled
 def frame_bound(src, s, send):  # pragma: no cover - compiled
     """The most bytes the LZ4 frame src[s:send] may decompress to (its blocks' sizes walked),
     or < 0."""
-    if send - s < 7:
-        return -2
-    flg = np.int64(src[s + 4])
-    bd = np.int64(src[s + 5])
-    if (flg >> 6) != 1 or (flg & 0x03) != 0 or (bd & 0x8F) != 0 or ((bd >> 4) & 7) < 4:
-        return -3
-    block_max = np.int64(1) << (8 + 2 * ((bd >> 4) & 7))
-    pos = s + 7 + (8 if flg & 0x08 else 0)
+    pos, block_max, flg, content = frame_header(src, s, send)
+    if pos < 0:
+        return pos
     bcs = 4 if flg & 0x10 else 0
     total = np.int64(0)
     while True:
-        if send - pos < 4:
+        size, stored, pos = block_at(src, pos, send, block_max)
+        if size < 0:
             return -1
-        size = u32(src, pos)
-        pos += 4
-        if size == 0:
+        if size == 0 and not stored:
             return total
-        stored = size & 0x80000000
-        size &= 0x7FFFFFFF
-        if size > block_max or size > send - pos:
-            return -1
         total += size if stored else min(block_max, 255 * size + 64)
         pos += size + bcs
 
@@ -323,13 +339,15 @@ def scan(data, pos, end, k, sid, ids, compression, meta, tmp):  # pragma: no cov
 
 
 @jit
-def decode(data, meta, i0, i1, skip, last, out, fill, scratch, compression, st):  # pragma: no cover
+def decode(data, meta, i0, i1, skip, last, out, fill, scratch, compression, st, W, H):  # pragma: no cover
     """Event packets i0..i1-1 of meta (events ``skip`` on of the first, the first ``last`` of the
-    last one, -1: all) into ``out`` (EVENT_DTYPE read as int64 pairs) from record ``fill``; the
-    check of the records written goes into st. Returns the next record, or < 0 (an error code;
-    st[0] then holds the packet's index)."""
-    mx, my, mp, drop = st[0], st[1], st[2], st[3]
-    first, prev, any_ = st[4], st[5], st[6]
+    last one, -1: all) into ``out`` (EVENT_DTYPE read as int64 pairs) from record ``fill``.
+    Returns the next record, or < 0 (an error code; st[2] then holds the packet's index). The
+    check of the records written: st[0] |= (W - 1 - x) | (H - 1 - y) | (t - t_before) over them,
+    negative exactly when one is outside the sensor or earlier than the one before it (st[1]: the
+    last t, before the first: a t no record is earlier than)."""
+    acc, prev = st[0], st[1]
+    wm, hm = W - 1, H - 1
     for i in range(i0, i1):
         a = meta[i, 0]
         size = meta[i, 1]
@@ -341,15 +359,15 @@ def decode(data, meta, i0, i1, skip, last, out, fill, scratch, compression, st):
             room = min(scratch.shape[0], meta[i, 3] + 16)      # (the packet's own bound)
             got = lz4_frame(data, a, a + size, scratch[:room], room)
             if got < 0:
-                st[0] = i
+                st[2] = i
                 return got
             buf = scratch
             off, n = events_at(scratch, got, True)
         if n < 0:
-            st[0] = i
+            st[2] = i
             return n
-        if meta[i, 2] >= 0 and n != meta[i, 2]:
-            st[0] = i
+        if n != meta[i, 2]:
+            st[2] = i
             return -7
         lo = skip if i == i0 else 0
         hi = min(last, n) if (i == i1 - 1 and last >= 0) else n
@@ -359,20 +377,12 @@ def decode(data, meta, i0, i1, skip, last, out, fill, scratch, compression, st):
             rest = np.int64(load_u64(buf, e + 8))
             x = rest & 0xFFFF
             y = (rest >> 16) & 0xFFFF
-            p = np.int64(1) if (rest >> 32) & 0xFF else np.int64(0)     # a bool: any byte but 0 is true
+            p = np.int64(((rest >> 32) & 0xFF) != 0)                 # a bool: any byte but 0 is true
             out[2 * fill] = t
-            out[2 * fill + 1] = (rest & 0xFFFFFFFF) | (p << 32)         # x, y, p; not the padding
+            out[2 * fill + 1] = (rest & 0xFFFFFFFF) | (p << 32)     # x, y, p; not the padding
             fill += 1
             e += 16
-            mx = max(mx, x)
-            my = max(my, y)
-            mp = max(mp, p)
-            if any_:
-                drop = max(drop, prev - t)
-            else:
-                first = t
-                any_ = 1
+            acc |= (wm - x) | (hm - y) | (t - prev)
             prev = t
-    st[0], st[1], st[2], st[3] = mx, my, mp, drop
-    st[4], st[5], st[6] = first, prev, any_
+    st[0], st[1] = acc, prev
     return fill
