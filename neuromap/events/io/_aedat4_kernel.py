@@ -39,6 +39,7 @@ decoders do) are taken only where 8 more bytes lie inside the arrays.
 from __future__ import annotations
 
 import os
+from concurrent.futures import wait
 from pathlib import Path
 from typing import Iterator, Union
 
@@ -61,7 +62,7 @@ ERRORS = {
     -8: "its LZ4 frame's content size is wrong",
     -9: "its stream id is not one of the header's streams",
 }
-#: Bytes of a packet decompressed to find its event count (as :mod:`~neuromap.events.io._aedat4_lz4` has it).
+#: Bytes of a packet decompressed to find its event count (more where its flatbuffer needs it).
 PEEK = 64
 #: The check state's entries (an int64 array per half): the or of (W - 1 - x) | (H - 1 - y) |
 #: (t - t_before) over the records written (negative exactly when one is outside the sensor or
@@ -70,6 +71,7 @@ PEEK = 64
 CHECK, LAST_T, BAD_PACKET = range(3)
 #: The last t "before" a range's first record: no t a record may hold is earlier.
 _BEFORE = -(1 << 62)
+
 
 def kernels() -> dict:
     """The compiled kernels of :mod:`neuromap.events.io._aedat4_lz4` (numba is imported here, on
@@ -201,8 +203,10 @@ def chunks(path: Path, start: int, end: int, sid: int, ids, compression: int, n:
                 other = ex.submit(run, window, base, m, i1, 0, last, fill + half, events - half, 1)
                 try:
                     run(window, base, i, m, skip, -1, fill, half, 0)
-                finally:
-                    other.result()
+                except BaseException:
+                    wait([other])       # (the first half's error is the one to report)
+                    raise
+                other.result()
                 merge(0, fill, half)
                 merge(1, fill + half, events - half)
             else:
@@ -259,7 +263,9 @@ def chunks(path: Path, start: int, end: int, sid: int, ids, compression: int, n:
                             fail(int(status), base + pos)
                         break
                 finally:
-                    got = ahead.result() if ahead is not None else (_pread(fd, nxt, pos_file) if want else 0)
+                    got = ahead.result() if ahead is not None else None
+                if got is None:
+                    got = _pread(fd, nxt, pos_file) if want else 0
                 tail = window[pos:]
                 if not want:
                     if len(tail):

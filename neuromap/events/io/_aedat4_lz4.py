@@ -12,8 +12,7 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
-#: Bytes of a packet decompressed to find its event count (more where its flatbuffer needs it).
-PEEK = 64
+from neuromap.events.io._aedat4_kernel import PEEK
 
 
 @intrinsic
