@@ -17,7 +17,7 @@ from neuromap.events import io
 from neuromap.cli import main
 from neuromap.errors import UserError
 from neuromap.events import EVENT_DTYPE, Recording, make_events
-from neuromap.events.io import _sandbox, _striped, hdf5, npz, prophesee
+from neuromap.events.io import _sandbox, _striped, _threads, hdf5, npz, prophesee
 
 WRITABLE = (".npz", ".csv", ".h5", ".hdf5", ".aedat4", ".dat", ".raw")
 SENSOR = (64, 48)
@@ -1314,9 +1314,9 @@ def test_stripe_policy(tmp_path):
     assert _striped.stripe_events(2_000_000, 10 ** 9) is None        # larger than a slot
     f = tmp_path / "f.bin"
     f.write_bytes(b"\0" * 100_000)
-    assert _striped.in_page_cache(f)                                  # just written
+    assert _threads.in_page_cache(f)                                  # just written
     assert _striped.stripe_events(n, 10 ** 8, f) == _striped.STRIPE_MIN_EVENTS
-    assert not _striped.in_page_cache(tmp_path / "missing")
+    assert not _threads.in_page_cache(tmp_path / "missing")
 
 
 # ------------------------------------------------------------- CSV: a block parsed in two halves

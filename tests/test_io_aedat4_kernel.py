@@ -87,11 +87,17 @@ def small_windows(monkeypatch):
     monkeypatch.setattr(K, "SPLIT_EVENTS", 100)
 
 
+@pytest.fixture
+def mapped(monkeypatch):
+    """Every file in the page cache decoded from its memory map (not only those of 16 MB or more)."""
+    monkeypatch.setattr(K, "MAP_BYTES", 0)
+
+
 @pytest.mark.parametrize("compression", ["LZ4", "LZ4_HIGH", "NONE"])
-@pytest.mark.parametrize("windows", ["default", "small"])
+@pytest.mark.parametrize("windows", ["default", "small", "mapped"])
 def test_same_events_as_aedat(tmp_path, request, compression, windows):
-    if windows == "small":
-        request.getfixturevalue("small_windows")
+    if windows != "default":
+        request.getfixturevalue(f"{windows}_windows" if windows == "small" else windows)
     ev = _events(23_456, seed=1)
     f = _write(tmp_path / "e.aedat4", ev, compression)
     src = io.format_for(f).open(f)
@@ -181,9 +187,11 @@ def _outcome(f):
         return str(exc)
 
 
-def test_damaged_packets_end_in_one_clear_error(tmp_path, small_windows, monkeypatch):
+@pytest.mark.parametrize("windows", ["small", "mapped"])
+def test_damaged_packets_end_in_one_clear_error(tmp_path, request, monkeypatch, windows):
     """Bits flipped in the packets' LZ4 data and in their headers: one UserError or events; where
     aedat (in its sandbox, through the same registry) reads events, neuromap reads the same."""
+    request.getfixturevalue(f"{windows}_windows" if windows == "small" else windows)
     ev = _events(30_000, seed=5)
     f = _write(tmp_path / "g.aedat4", ev)
     good = f.read_bytes()
@@ -210,7 +218,10 @@ def test_damaged_packets_end_in_one_clear_error(tmp_path, small_windows, monkeyp
     assert (True, False) not in outcomes, outcomes      # nothing aedat reads is refused here
 
 
-def test_cut_files_and_unknown_streams(tmp_path):
+@pytest.mark.parametrize("windows", ["default", "mapped"])
+def test_cut_files_and_unknown_streams(tmp_path, request, windows):
+    if windows == "mapped":
+        request.getfixturevalue("mapped")
     ev = _events(25_000, seed=6)
     f = _write(tmp_path / "t.aedat4", ev)
     data = f.read_bytes()

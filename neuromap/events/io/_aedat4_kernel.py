@@ -38,6 +38,7 @@ decoders do) are taken only where 8 more bytes lie inside the arrays.
 """
 from __future__ import annotations
 
+import mmap
 import os
 from concurrent.futures import wait
 from pathlib import Path
@@ -48,7 +49,7 @@ import numpy as np
 from neuromap import memory
 from neuromap.errors import UserError
 from neuromap.events.io._lend import Batch, checked_batch
-from neuromap.events.io._threads import second_thread
+from neuromap.events.io._threads import in_page_cache, second_thread
 
 #: Error codes of the kernels (negative), by name for messages.
 ERRORS = {
@@ -90,6 +91,9 @@ CARRY_BYTES = 2 << 20
 META_ROWS = 4096
 #: A chunk's packets are decoded in two halves on two threads from this many events on.
 SPLIT_EVENTS = 1 << 16
+#: Files of at least this many bytes of packets that are in the page cache are decoded from a
+#: memory map of the file instead of windows read into buffers (the copy of 182 MB cost 20-25 ms).
+MAP_BYTES = 16 << 20
 #: A peek's scratch: PEEK bytes, then at most one LZ4 block of the largest size (4 MB).
 _TMP_BYTES = PEEK + (4 << 20) + 32
 
@@ -236,13 +240,20 @@ def chunks(path: Path, start: int, end: int, sid: int, ids, compression: int, n:
         meta[0] = (a, size, cnt, need)
 
     fd = os.open(path, os.O_RDONLY)
+    mapped = None
     try:
         with second_thread("aedat4", threads=2) as ex:
-            first = bufs[0][CARRY_BYTES:CARRY_BYTES + min(BLOCK_BYTES, end - start)]
-            window = first[:_pread(fd, first, start)]
+            if end - start >= MAP_BYTES and in_page_cache(path):
+                # one window: the file's pages where they lie (no copy), nothing to read ahead
+                mapped = mmap.mmap(fd, 0, access=mmap.ACCESS_READ)
+                window = np.frombuffer(mapped, np.uint8)[start:end]
+                end = start + len(window)
+            else:
+                first = bufs[0][CARRY_BYTES:CARRY_BYTES + min(BLOCK_BYTES, end - start)]
+                window = first[:_pread(fd, first, start)]
+                if len(window) < len(first):
+                    end = start + len(window)   # (the file is shorter than its header said: cut below)
             base, pos_file = start, start + len(window)
-            if pos_file < start + len(first):
-                end = pos_file          # (the file is shorter than its header said: cut below)
             while True:
                 want = min(BLOCK_BYTES, end - pos_file)
                 nxt = bufs[1][CARRY_BYTES:CARRY_BYTES + want]
@@ -284,6 +295,9 @@ def chunks(path: Path, start: int, end: int, sid: int, ids, compression: int, n:
                 pos_file += got
                 bufs.reverse()
     finally:
+        window = tail = nxt = None
+        if mapped is not None:
+            mapped.close()
         os.close(fd)
     if fill:
         yield out[:fill]

@@ -21,6 +21,7 @@ from neuromap.errors import UserError
 from neuromap.events import EVENT_DTYPE
 from neuromap.events.io import _sandbox
 from neuromap.events.io._lend import Batch
+from neuromap.events.io._threads import in_page_cache
 
 
 # ------------------------------------------------------------------------- the parent's side
@@ -35,7 +36,7 @@ def stripe_events(chunk_events: int, events: int, path=None) -> Optional[int]:
     """Events per stripe for :func:`striped` decoding of a file of about ``events`` events read in
     ``chunk_events`` chunks (a multiple of it), or None when one worker should decode it: a file
     of fewer than two stripes, chunks larger than a slot (the decoder's batches must be the
-    chunks), or a file ``path`` not in the page cache (:func:`in_page_cache`)."""
+    chunks), or a file ``path`` not in the page cache (:func:`neuromap.events.io._threads.in_page_cache`)."""
     n = int(chunk_events)
     if n < 1 or n * EVENT_DTYPE.itemsize > _sandbox.SLOT_BYTES:
         return None
@@ -43,31 +44,6 @@ def stripe_events(chunk_events: int, events: int, path=None) -> Optional[int]:
     if events < 2 * size or (path is not None and not in_page_cache(path)):
         return None
     return size
-
-
-def in_page_cache(path, samples: int = 8) -> bool:
-    """Whether ``samples`` bytes spread over the file are in the page cache (``RWF_NOWAIT`` reads).
-    Why: a file read from disk is bound by the disk, and two decoders reading two places of it
-    were slower than one (measured, 20 M-event DAT file not in the cache: 6.7-8.5 ms per million
-    events striped against 5.8-6.3 with one decoder; EVT 2.0 4.5-5.7 against 5.1-5.9)."""
-    flag = getattr(os, "RWF_NOWAIT", None)
-    if flag is None:
-        return False
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:
-        return False
-    try:
-        size = os.fstat(fd).st_size
-        buf = bytearray(1)
-        for i in range(samples):
-            if os.preadv(fd, [buf], size * i // samples, flag) != 1:
-                return False
-        return True
-    except OSError:      # BlockingIOError: not in the cache
-        return False
-    finally:
-        os.close(fd)
 
 
 def striped(kind: str, path, chunk_events: int, size: int, *, source: str, label: str,
