@@ -40,7 +40,7 @@ from __future__ import annotations
 
 import mmap
 import os
-from concurrent.futures import wait
+from concurrent.futures import ThreadPoolExecutor, wait
 from pathlib import Path
 from typing import Iterator, Union
 
@@ -49,7 +49,7 @@ import numpy as np
 from neuromap import memory
 from neuromap.errors import UserError
 from neuromap.events.io._lend import Batch, checked_batch
-from neuromap.events.io._threads import in_page_cache, second_thread
+from neuromap.events.io._threads import in_page_cache, usable_cores
 
 #: Error codes of the kernels (negative), by name for messages.
 ERRORS = {
@@ -242,7 +242,8 @@ def chunks(path: Path, start: int, end: int, sid: int, ids, compression: int, n:
     fd = os.open(path, os.O_RDONLY)
     mapped = None
     try:
-        with second_thread("aedat4", threads=2) as ex:
+        split = usable_cores() > 1      # (two halves only with two cores; the reads ahead always)
+        with ThreadPoolExecutor(2 if split else 1, thread_name_prefix="neuromap-aedat4") as ex:
             if end - start >= MAP_BYTES and in_page_cache(path):
                 # one window: the file's pages where they lie (no copy), nothing to read ahead
                 mapped = mmap.mmap(fd, 0, access=mmap.ACCESS_READ)
@@ -257,17 +258,17 @@ def chunks(path: Path, start: int, end: int, sid: int, ids, compression: int, n:
             while True:
                 want = min(BLOCK_BYTES, end - pos_file)
                 nxt = bufs[1][CARRY_BYTES:CARRY_BYTES + want]
-                ahead = ex.submit(_pread, fd, nxt, pos_file) if ex is not None and want else None
+                ahead = ex.submit(_pread, fd, nxt, pos_file) if want else None
                 try:
                     pos = 0
                     while True:      # the window's event packets, META_ROWS at a time
                         pos, k, status = scan(window, pos, len(window), 0, sid, ids, compression, meta, tmp)
-                        yield from emit(window, base, k, ex)
+                        yield from emit(window, base, k, ex if split else None)
                         if status == 1:
                             continue
                         if status == -12:
                             count(window, pos, base)
-                            yield from emit(window, base, 1, ex)
+                            yield from emit(window, base, 1, ex if split else None)
                             pos += 8 + int(meta[0, 1])
                             continue
                         if status < 0:

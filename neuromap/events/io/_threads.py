@@ -1,6 +1,6 @@
-"""The second thread of neuromap's in-process readers (the CSV parser, the EVT 2.0, EVT 3.0 and
-AEDAT4 kernels), their block reads, and whether a file is in the page cache (which decides how
-some of them read it)."""
+"""The second thread of neuromap's in-process readers (the CSV parser, the EVT 2.0 and EVT 3.0
+kernels), their block reads, how many cores they may use, and whether a file is in the page cache
+(which decides how some readers read it: the AEDAT4 kernel, DAT's stripes)."""
 from __future__ import annotations
 
 import contextlib
@@ -17,11 +17,10 @@ def usable_cores() -> int:
 
 
 @contextlib.contextmanager
-def second_thread(name: str, threads: int = 1) -> Iterator[Optional[ThreadPoolExecutor]]:
-    """``threads`` worker threads (``neuromap-NAME``) where the process may use two cores, else
-    None; they are waited for when the block ends, also when a reader's generator is closed
-    half-way."""
-    ex = ThreadPoolExecutor(threads, thread_name_prefix=f"neuromap-{name}") if usable_cores() > 1 else None
+def second_thread(name: str) -> Iterator[Optional[ThreadPoolExecutor]]:
+    """One worker thread (``neuromap-NAME``) where the process may use two cores, else None; it is
+    waited for when the block ends, also when a reader's generator is closed half-way."""
+    ex = ThreadPoolExecutor(1, thread_name_prefix=f"neuromap-{name}") if usable_cores() > 1 else None
     try:
         yield ex
     finally:
