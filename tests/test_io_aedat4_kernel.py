@@ -80,11 +80,19 @@ def _chunks(path, n):
 @pytest.fixture
 def small_windows(monkeypatch):
     """Windows of 5000 bytes with 600 bytes of room for a cut packet (packets are 20-120 kB here:
-    every one is carried, most by a copy), scans of two packets, two halves from 100 events."""
+    every one is carried, most by a copy), scans of two packets."""
     monkeypatch.setattr(K, "BLOCK_BYTES", 5000)
     monkeypatch.setattr(K, "CARRY_BYTES", 600)
     monkeypatch.setattr(K, "META_ROWS", 2)
+
+
+@pytest.fixture
+def split(monkeypatch):
+    """Two halves from 100 events on (windows of two or three packets, so that a chunk's share of
+    a window has packets for both), with two cores."""
+    monkeypatch.setattr(K, "BLOCK_BYTES", 200_000)
     monkeypatch.setattr(K, "SPLIT_EVENTS", 100)
+    monkeypatch.setattr(K, "usable_cores", lambda: 2)
 
 
 @pytest.fixture
@@ -94,7 +102,7 @@ def mapped(monkeypatch):
 
 
 @pytest.mark.parametrize("compression", ["LZ4", "LZ4_HIGH", "NONE"])
-@pytest.mark.parametrize("windows", ["default", "small", "mapped"])
+@pytest.mark.parametrize("windows", ["default", "small", "mapped", "split"])
 def test_same_events_as_aedat(tmp_path, request, compression, windows):
     if windows != "default":
         request.getfixturevalue(f"{windows}_windows" if windows == "small" else windows)
@@ -187,7 +195,7 @@ def _outcome(f):
         return str(exc)
 
 
-@pytest.mark.parametrize("windows", ["small", "mapped"])
+@pytest.mark.parametrize("windows", ["small", "mapped", "split"])
 def test_damaged_packets_end_in_one_clear_error(tmp_path, request, monkeypatch, windows):
     """Bits flipped in the packets' LZ4 data and in their headers: one UserError or events; where
     aedat (in its sandbox, through the same registry) reads events, neuromap reads the same."""
@@ -437,3 +445,32 @@ def test_recordings_written_by_neuromap_read_back(tmp_path):
     np.testing.assert_array_equal(r.events, ev)
     assert r.sensor_size == SENSOR and r.duration_us == 6_000_000
 
+
+
+def test_two_halves_on_two_threads_read_what_one_thread_reads(tmp_path, split, monkeypatch):
+    """With two cores the chunks' packets are decoded in two halves at once (both threads seen
+    decoding here); on one core, in one; the same events either way."""
+    import threading
+
+    ev = _events(40_000, seed=11)
+    f = _write(tmp_path / "h.aedat4", ev)
+    real = K.kernels
+    threads = set()
+
+    def counting():
+        k = dict(real())
+        inner = k["decode"]
+
+        def decode(*a):
+            threads.add(threading.current_thread().name)
+            return inner(*a)
+        k["decode"] = decode
+        return k
+
+    monkeypatch.setattr(K, "kernels", counting)
+    np.testing.assert_array_equal(np.concatenate(_chunks(f, 25_000)), ev)
+    assert len(threads) == 2 and any(t.startswith("neuromap-aedat4") for t in threads)
+    threads.clear()
+    monkeypatch.setattr(K, "usable_cores", lambda: 1)
+    np.testing.assert_array_equal(np.concatenate(_chunks(f, 25_000)), ev)
+    assert threads == {"MainThread"}
