@@ -1,6 +1,7 @@
 """Shared fixtures. The synthetic recordings are rendered once per test session (a 12 s
 one-leg-at-a-time training video and a re-cut tripod), written to a temporary folder."""
 import os
+import zlib
 
 import pytest
 
@@ -17,10 +18,15 @@ def demo_recordings(tmp_path_factory):
     d = tmp_path_factory.mktemp("recordings")
     rec, truth = synthesize("train", loops=1, seed=11, noise_hz=0.5)
     paths = {"train": d / "train.npz", "tripod": d / "tripod.npz"}
-    write_recording(rec, paths["train"])
+    with pytest.MonkeyPatch.context() as mp:
+        # neuromap's npz writer (np.savez_compressed: zipfile deflates at zlib's default level, 6)
+        # writes these two files at level 1: the same archive of deflated .npy members for every
+        # reader, 2-3 % larger, written in ~4.5 s instead of ~15 s (8 M and 16 M events, one core)
+        mp.setattr(zlib, "Z_DEFAULT_COMPRESSION", 1)
+        write_recording(rec, paths["train"])
+        trec, ttruth = recut(rec, truth, "tripod", loops=2)
+        write_recording(trec, paths["tripod"])
     save_truth(truth, paths["train"])
-    trec, ttruth = recut(rec, truth, "tripod", loops=2)
-    write_recording(trec, paths["tripod"])
     save_truth(ttruth, paths["tripod"])
     return paths
 

@@ -1,12 +1,13 @@
 """End to end through the command line: train + imitate on a short synthetic recording, and the
-bad-input contract (exit 2, one `error:` line, nothing written)."""
+bad-input contract (exit 2, one `error:` line, nothing written). The commands run through
+``neuromap.cli.main`` in this process (``nm_cli.run_main``: exit code and stderr as the real
+command gives them; a subprocess each cost an interpreter start and neuromap's imports)."""
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pandas as pd
 import pytest
+from nm_cli import run_main
 
 from neuromap.cli import main
 
@@ -45,7 +46,7 @@ def test_imitate_reproduces_the_recut_tripod(tripod_run):
 
 
 def run_cli(*args):
-    return subprocess.run([sys.executable, "-m", "neuromap", *map(str, args)], capture_output=True, text=True)
+    return run_main(*args)
 
 
 def assert_user_error(res, fragment):

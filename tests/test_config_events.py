@@ -67,8 +67,9 @@ def test_bad_and_fraction_is_refused(f):
 
 @pytest.mark.parametrize("f", ["0.0", "1.5", "-0.1", "inf"])
 def test_bad_and_fraction_from_the_command_line_is_one_error_line(tmp_path, f):
-    import subprocess
-    import sys
+    # through neuromap.cli.main in this process (nm_cli.run_main: exit code and stderr as the real
+    # command gives them; a subprocess each cost an interpreter start and neuromap's imports)
+    from nm_cli import run_main
 
     from neuromap.data import data_file
 
@@ -77,8 +78,7 @@ def test_bad_and_fraction_from_the_command_line_is_one_error_line(tmp_path, f):
     bad.write_text(text.replace("\nand_fraction = 0.9 ", f"\nand_fraction = {f} "))
     assert f"and_fraction = {f} " in bad.read_text()
     out = tmp_path / "out"
-    res = subprocess.run([sys.executable, "-m", "neuromap", "train", str(tmp_path / "missing.npz"), "--out", str(out),
-                          "--config", str(bad)], capture_output=True, text=True)
+    res = run_main("train", tmp_path / "missing.npz", "--out", out, "--config", bad)
     assert res.returncode == 2, res.stderr
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error:") and "and_fraction" in lines[0], res.stderr

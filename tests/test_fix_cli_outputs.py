@@ -1,19 +1,19 @@
 """--out of imitate and train: never a model directory, never merged into (defect 1); a missing
-folder is said to be missing and no folder is made by a failed command (defect 3b)."""
+folder is said to be missing and no folder is made by a failed command (defect 3b). The commands
+run through ``neuromap.cli.main`` in this process (``nm_cli.run_main``: exit code and stderr as the
+real command gives them; a subprocess each cost an interpreter start and neuromap's imports)."""
 import shutil
-import subprocess
-import sys
 import threading
 
 import pytest
+from nm_cli import run_main
 
 from neuromap.atomic import OutLock, OutputDir
 from neuromap.errors import UserError
 
 
 def _cli(*args, cwd=None):
-    res = subprocess.run([sys.executable, "-m", "neuromap", *map(str, args)], capture_output=True, text=True,
-                         cwd=cwd)
+    res = run_main(*args, cwd=cwd)
     return res.returncode, res.stderr.strip().splitlines()
 
 

@@ -3,11 +3,9 @@ once: a tripod) is refused for what it is, not blamed on background noise; real 
 a time on a noisy sensor) still gets the noise message."""
 from __future__ import annotations
 
-import subprocess
-import sys
-
 import numpy as np
 import pytest
+from nm_cli import run_main
 
 from neuromap.errors import UserError
 from neuromap.events.synth import save
@@ -20,9 +18,10 @@ NOISE = "background activity lighting Andpool blocks"
 
 
 def _refusal(path, tmp_path) -> str:
+    """``neuromap train PATH`` through ``neuromap.cli.main`` in this process (``nm_cli.run_main``: exit
+    code and stderr as the real command gives them, without an interpreter start each)."""
     out = tmp_path / "m"
-    r = subprocess.run([sys.executable, "-m", "neuromap", "train", str(path), "--out", str(out), "--quiet"],
-                       capture_output=True, text=True)
+    r = run_main("train", path, "--out", out, "--quiet")
     lines = r.stderr.strip().splitlines()
     assert r.returncode == 2 and len(lines) == 1 and lines[0].startswith("error: "), r.stderr
     assert not out.exists()

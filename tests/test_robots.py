@@ -1,13 +1,12 @@
 """Robots as data (models/robots/*.toml), the random population, and `neuromap synth --robot`."""
 import json
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from nm_cli import run_main
 
 from neuromap.errors import UserError
 from neuromap.events.synth import synthesize
@@ -76,7 +75,9 @@ def test_bad_robot_files_are_user_errors():
 
 
 def run_cli(*args):
-    return subprocess.run([sys.executable, "-m", "neuromap", *map(str, args)], capture_output=True, text=True)
+    """``neuromap synth ...`` through ``neuromap.cli.main`` in this process (``nm_cli.run_main``: exit
+    code and stderr as the real command gives them, without an interpreter start each)."""
+    return run_main(*args)
 
 
 def test_synth_random_robot_records_the_robot_drawn(tmp_path):

@@ -11,13 +11,12 @@ the refractory period) and the reports that must name the real cause when they f
 """
 from __future__ import annotations
 
-import subprocess
-import sys
 from dataclasses import replace
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from nm_cli import run_main
 
 from neuromap.errors import UserError
 from neuromap.events import EVENT_DTYPE
@@ -33,7 +32,9 @@ SMALL = Robot(name="small", geometry=scaled(load_robot("default").geometry, 0.4)
 
 
 def run_cli(*args):
-    return subprocess.run([sys.executable, "-m", "neuromap", *map(str, args)], capture_output=True, text=True)
+    """``neuromap ARGS`` through ``neuromap.cli.main`` in this process (``nm_cli.run_main``: exit code
+    and stderr as the real command gives them, without an interpreter start each)."""
+    return run_main(*args)
 
 
 def one_error_line(res) -> str:

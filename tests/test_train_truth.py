@@ -1,11 +1,14 @@
 """Training that tells the truth (issue 10): label reports, --labels truth, non-convergence as a
 failure (exit 4), bad training recordings refused (exit 2, one error line, nothing in --out), the
-issue's own timing (pause 0.1 s, cycle 1.8 s), and a handful of random robots end to end."""
+issue's own timing (pause 0.1 s, cycle 1.8 s), and a handful of random robots end to end.
+
+The commands run through ``neuromap.cli.main`` in this process (``nm_cli.run_main``: exit code and
+stderr as the real command gives them); a subprocess each cost an interpreter start and
+neuromap's imports."""
 import json
-import subprocess
-import sys
 
 import pytest
+from nm_cli import run_main
 
 from neuromap.events.synth.population import scaled
 from neuromap.events.synth.robot import Robot, load_robot, render_robot
@@ -15,7 +18,7 @@ SMALL = Robot(name="small", geometry=scaled(load_robot("default").geometry, 0.4)
 
 
 def run_cli(*args):
-    return subprocess.run([sys.executable, "-m", "neuromap", *map(str, args)], capture_output=True, text=True)
+    return run_main(*args)
 
 
 def assert_refused(res, *fragments):
@@ -125,18 +128,20 @@ def test_a_recording_without_leg_movement_is_refused(tmp_path):
 def test_the_issues_timing_trains_and_imitates(tmp_path, capsys):
     """Issue 10's repro (pause 0.1 s, cycle 1.8 s, 0.5 Hz noise), one loop instead of three; the
     commands through ``neuromap.cli.main`` in this process (the exit-code contract is the same; a
-    subprocess each cost an interpreter start and neuromap's imports eight times)."""
+    subprocess each cost an interpreter start and neuromap's imports eight times). The recordings
+    are written as uncompressed HDF5, as the demo writes its own (the claim is the timing, not the
+    file format; npz's deflate cost ~7 s for each of these four 8 M-event files on one core)."""
     from neuromap.cli import main
 
     def cli(*args):
         rc = main([str(a) for a in args])
         assert rc == 0, (args[0], rc, capsys.readouterr().err[-2000:])
 
-    rec = tmp_path / "own.npz"
+    rec = tmp_path / "own.h5"
     cli("synth", rec, "--gait", "train", "--pause", "0.1", "--cycle", "1.8", "--noise-hz", "0.5")
     cli("train", rec, "--roi", "auto", "--out", tmp_path / "m", "--quiet")
     for gait in ("tripod", "wave", "ripple"):
-        g = tmp_path / f"{gait}.npz"
+        g = tmp_path / f"{gait}.h5"
         cli("synth", g, "--gait", gait, "--recut-from", rec)
         cli("imitate", g, "--model", tmp_path / "m", "--out", tmp_path / f"run_{gait}")
         s = json.loads((tmp_path / f"run_{gait}" / "summary.json").read_text())["gait"]
