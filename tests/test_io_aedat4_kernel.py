@@ -401,7 +401,7 @@ def test_lz4_frames_decode_as_the_format_says(data):
         assert k["lz4_frame"](src, 0, len(frame), dst, len(dst)) < 0
 
 
-_TMP = np.zeros(K._TMP_BYTES, np.uint8)
+_TMP = np.zeros(K.kernels()["tmp_bytes"], np.uint8)
 
 
 @settings(max_examples=300, deadline=None)
@@ -469,7 +469,7 @@ def test_two_halves_on_two_threads_read_what_one_thread_reads(tmp_path, split, m
 
     monkeypatch.setattr(K, "kernels", counting)
     np.testing.assert_array_equal(np.concatenate(_chunks(f, 25_000)), ev)
-    assert len(threads) == 2 and any(t.startswith("neuromap-aedat4") for t in threads)
+    assert "MainThread" in threads and any(t.startswith("neuromap-aedat4") for t in threads)
     threads.clear()
     monkeypatch.setattr(K, "usable_cores", lambda: 1)
     np.testing.assert_array_equal(np.concatenate(_chunks(f, 25_000)), ev)

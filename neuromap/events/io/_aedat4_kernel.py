@@ -63,8 +63,6 @@ ERRORS = {
     -8: "its LZ4 frame's content size is wrong",
     -9: "its stream id is not one of the header's streams",
 }
-#: Bytes of a packet decompressed to find its event count (more where its flatbuffer needs it).
-PEEK = 64
 #: The check state's entries (an int64 array per half): the or of (W - 1 - x) | (H - 1 - y) |
 #: (t - t_before) over the records written (negative exactly when one is outside the sensor or
 #: earlier than the record before it: one or a record instead of three max-reductions, as the
@@ -80,7 +78,7 @@ def kernels() -> dict:
     from neuromap.events.io import _aedat4_lz4 as k
 
     return {"scan": k.scan, "decode": k.decode, "lz4_frame": k.lz4_frame, "events_at": k.events_at,
-            "frame_bound": k.frame_bound}
+            "frame_bound": k.frame_bound, "tmp_bytes": k.TMP_BYTES}
 
 
 #: Bytes read per window (decoded while the next window is read).
@@ -94,8 +92,6 @@ SPLIT_EVENTS = 1 << 16
 #: Files of at least this many bytes of packets that are in the page cache are decoded from a
 #: memory map of the file instead of windows read into buffers (the copy of 182 MB cost 20-25 ms).
 MAP_BYTES = 16 << 20
-#: A peek's scratch: PEEK bytes, then at most one LZ4 block of the largest size (4 MB).
-_TMP_BYTES = PEEK + (4 << 20) + 32
 
 
 def _pread(fd: int, buf: np.ndarray, at: int) -> int:
@@ -160,7 +156,7 @@ def chunks(path: Path, start: int, end: int, sid: int, ids, compression: int, n:
     ids = np.asarray(sorted(ids), np.int64)
     pool = ChunkPool(n)
     meta = np.zeros((META_ROWS, 4), np.int64)
-    tmp = np.empty(_TMP_BYTES if compression else 16, np.uint8)
+    tmp = np.empty(kern["tmp_bytes"] if compression else 16, np.uint8)     # (a peek's scratch)
     scratch = [np.empty(1 << 20, np.uint8), np.empty(1 << 20, np.uint8)]
     states = [np.zeros(3, np.int64), np.zeros(3, np.int64)]
     W, H = sensor()     # (the check's sensor: the file's, or the one the command line gives)

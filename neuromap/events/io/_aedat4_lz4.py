@@ -12,7 +12,10 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
-from neuromap.events.io._aedat4_kernel import PEEK
+#: Bytes of a packet decompressed to find its event count (more where its flatbuffer needs it).
+PEEK = 64
+#: A peek's scratch: PEEK bytes, then at most one LZ4 block of the largest size (4 MB).
+TMP_BYTES = PEEK + (4 << 20) + 32
 
 
 @intrinsic
