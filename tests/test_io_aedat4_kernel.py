@@ -423,7 +423,7 @@ def test_kernels_on_arbitrary_bytes_stay_in_their_arrays(blob, room):
     meta = np.zeros((4, 4), np.int64)
     tmp = _TMP
     for comp in (0, 1):
-        pos, rows, status = k["scan"](buf, 0, len(blob), 0, 0, np.array([0, 1], np.int64), comp, meta, tmp)
+        pos, rows, status = k["scan"](buf, 0, len(blob), 0, np.array([0, 1], np.int64), comp, meta, tmp)
         assert 0 <= pos <= len(blob) and 0 <= rows <= 4
 
 

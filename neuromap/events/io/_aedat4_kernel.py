@@ -39,7 +39,6 @@ decoders do) are taken only where 8 more bytes lie inside the arrays.
 from __future__ import annotations
 
 import mmap
-import os
 from concurrent.futures import ThreadPoolExecutor, wait
 from pathlib import Path
 from typing import Iterator, Union
@@ -49,7 +48,7 @@ import numpy as np
 from neuromap import memory
 from neuromap.errors import UserError
 from neuromap.events.io._lend import Batch, checked_batch
-from neuromap.events.io._threads import in_page_cache, usable_cores
+from neuromap.events.io._threads import in_page_cache, read_block, usable_cores
 
 #: Error codes of the kernels (negative), by name for messages.
 ERRORS = {
@@ -92,17 +91,6 @@ SPLIT_EVENTS = 1 << 16
 #: Files of at least this many bytes of packets that are in the page cache are decoded from a
 #: memory map of the file instead of windows read into buffers (the copy of 182 MB cost 20-25 ms).
 MAP_BYTES = 16 << 20
-
-
-def _pread(fd: int, buf: np.ndarray, at: int) -> int:
-    """Fill ``buf`` from file offset ``at`` (fewer bytes only at the end of the file)."""
-    view, got = memoryview(buf).cast("B"), 0
-    while got < len(view):
-        k = os.preadv(fd, [view[got:]], at + got)
-        if k <= 0:
-            break
-        got += k
-    return got
 
 
 class _Check:
@@ -235,30 +223,31 @@ def chunks(path: Path, start: int, end: int, sid: int, ids, compression: int, n:
             fail(int(cnt), base + pos)
         meta[0] = (a, size, cnt, need)
 
-    fd = os.open(path, os.O_RDONLY)
+    f = open(path, "rb", buffering=0)       # (read in order: a window, then the next one)
+    f.seek(start)
     mapped = None
     try:
         split = usable_cores() > 1      # (two halves only with two cores; the reads ahead always)
         with ThreadPoolExecutor(2 if split else 1, thread_name_prefix="neuromap-aedat4") as ex:
             if end - start >= MAP_BYTES and in_page_cache(path):
                 # one window: the file's pages where they lie (no copy), nothing to read ahead
-                mapped = mmap.mmap(fd, 0, access=mmap.ACCESS_READ)
+                mapped = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
                 window = np.frombuffer(mapped, np.uint8)[start:end]
                 end = start + len(window)
             else:
                 first = bufs[0][CARRY_BYTES:CARRY_BYTES + min(BLOCK_BYTES, end - start)]
-                window = first[:_pread(fd, first, start)]
+                window = first[:read_block(f, first)]
                 if len(window) < len(first):
                     end = start + len(window)   # (the file is shorter than its header said: cut below)
             base, pos_file = start, start + len(window)
             while True:
                 want = min(BLOCK_BYTES, end - pos_file)
                 nxt = bufs[1][CARRY_BYTES:CARRY_BYTES + want]
-                ahead = ex.submit(_pread, fd, nxt, pos_file) if want else None
+                ahead = ex.submit(read_block, f, nxt) if want else None
                 try:
                     pos = 0
                     while True:      # the window's event packets, META_ROWS at a time
-                        pos, k, status = scan(window, pos, len(window), 0, sid, ids, compression, meta, tmp)
+                        pos, k, status = scan(window, pos, len(window), sid, ids, compression, meta, tmp)
                         yield from emit(window, base, k, ex if split else None)
                         if status == 1:
                             continue
@@ -273,7 +262,7 @@ def chunks(path: Path, start: int, end: int, sid: int, ids, compression: int, n:
                 finally:
                     got = ahead.result() if ahead is not None else None
                 if got is None:
-                    got = _pread(fd, nxt, pos_file) if want else 0
+                    got = read_block(f, nxt) if want else 0
                 tail = window[pos:]
                 if not want:
                     if len(tail):
@@ -295,6 +284,6 @@ def chunks(path: Path, start: int, end: int, sid: int, ids, compression: int, n:
         window = tail = nxt = None
         if mapped is not None:
             mapped.close()
-        os.close(fd)
+        f.close()
     if fill:
         yield out[:fill]

@@ -291,14 +291,15 @@ def events_at(b, length, full):  # pragma: no cover - compiled
 
 
 @jit
-def scan(data, pos, end, k, sid, ids, compression, meta, tmp):  # pragma: no cover - compiled
-    """Walk the packets of data[pos:end], adding a row to ``meta`` (from row k) for each event
+def scan(data, pos, end, sid, ids, compression, meta, tmp):  # pragma: no cover - compiled
+    """Walk the packets of data[pos:end], adding a row to ``meta`` (from row 0) for each event
     packet of stream ``sid``: its data's offset, byte count, events and the bytes its
     decompression may need (its LZ4 blocks' sizes, at most its flatbuffer's size prefix). Returns (position of the first packet not walked, rows, status):
     status 0 at a packet not whole in the window (or the window's end), 1 when meta is full,
     -12 at a packet whose count lies past its first PEEK bytes (the caller counts it), -9 at a
     stream id not in ``ids``, another code < 0 at a damaged packet. ``tmp``: PEEK plus the
     largest LZ4 block (4 MB) plus 32 bytes."""
+    k = 0
     while pos + 8 <= end:
         stream = u32(data, pos)
         size = u32(data, pos + 4)
