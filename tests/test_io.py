@@ -471,6 +471,45 @@ def test_compressed_npz_inflated_in_threads_reads_the_same_and_fails_the_same(tm
     assert msg.startswith(str(bad)) and msg.count("\n") == 0
 
 
+def test_stored_npz_pages_faulted_in_ahead_cover_each_column_once(tmp_path, monkeypatch):
+    """Stored npz: a thread faults in the next chunk's pages of every column; the ranges it asks
+    for cover each member's data exactly, the events are the same, a kernel that refuses
+    MADV_POPULATE_READ gets MADV_WILLNEED instead, and an abandoned read leaves no thread."""
+    import threading
+
+    from neuromap import machine
+
+    ev = _events(5000, t_max=10_000_000)
+    p = _npz(tmp_path, "s.npz", ev["t"], ev["x"], ev["y"], ev["p"])
+    asked = []
+    real = machine.advise
+
+    def spy(addr, nbytes, advice):
+        asked.append((addr, nbytes, advice))
+        return advice != machine.MADV_POPULATE_READ and real(addr, nbytes, advice)
+
+    monkeypatch.setattr(machine, "advise", spy)
+    np.testing.assert_array_equal(np.concatenate(list(io.iter_chunks(p, 700))), ev)
+    willneed = sorted((a, n) for a, n, adv in asked if adv == machine.MADV_WILLNEED)
+    assert len(willneed) == 4 * 8 and len(asked) == 2 * len(willneed)     # 8 chunks of 4 columns
+    base = min(a for a, _ in willneed)
+    spans = {}
+    for a, n in willneed:                                   # contiguous runs: one per column
+        for start, end in list(spans.items()):
+            if end == a:
+                spans[start] = a + n
+                break
+        else:
+            spans[a] = a + n
+    sizes = sorted(e - s for s, e in spans.items())
+    assert sizes == sorted(ev.size * ev.dtype[f].itemsize for f in "txyp")
+    assert all(0 < s - base < p.stat().st_size for s in spans if s != base)
+    it = io.iter_chunks(p, 700)
+    next(it)
+    it.close()
+    assert not [t for t in threading.enumerate() if t.name.startswith("neuromap-npz")]
+
+
 def _csv(tmp_path, name, t, x, y, p, sensor=SENSOR):
     f = tmp_path / name
     rows = "".join(f"{a},{b},{c},{d}\n" for a, b, c, d in zip(t, x, y, p))

@@ -24,12 +24,12 @@ as a numpy scatter (slower, identical output).
 """
 from __future__ import annotations
 
-import os
 from concurrent.futures import ThreadPoolExecutor
 from typing import Iterable, Iterator
 
 import numpy as np
 
+from neuromap import machine, memory
 from neuromap.errors import UserError
 
 try:  # numba is a runtime dependency; the numpy path keeps neuromap usable without it
@@ -176,29 +176,9 @@ def _zeros(nbytes: int) -> np.ndarray:
     cost ~20 ms instead of ~90 ms (measured on the 2-core development machine).
     """
     buf = np.zeros(nbytes, dtype=bool)
-    if nbytes >= (8 << 20) and _madvise is not None:
-        p = buf.ctypes.data
-        a, b = (p + 4095) & ~4095, (p + nbytes) & ~4095
-        if b > a:
-            _madvise(a, b - a, 14)  # MADV_HUGEPAGE; a failure only costs speed
+    if nbytes >= (8 << 20):
+        machine.advise(buf.ctypes.data, nbytes, machine.MADV_HUGEPAGE)  # a failure only costs speed
     return buf
-
-
-def _libc_madvise():
-    if not hasattr(os, "uname") or os.uname().sysname != "Linux":
-        return None
-    try:
-        import ctypes
-
-        f = ctypes.CDLL(None, use_errno=True).madvise
-        f.argtypes = [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_int]
-        f.restype = ctypes.c_int
-        return f
-    except (OSError, AttributeError):  # pragma: no cover
-        return None
-
-
-_madvise = _libc_madvise()
 
 
 def _check_window(window_us) -> int:
@@ -238,7 +218,7 @@ def _threads(threads, n_events: int) -> int:
         return 1
     n = int(threads)
     if n <= 0:  # 0 or negative: one per available core
-        n = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+        n = machine.usable_cores()
     return max(1, min(n, 64))
 
 
@@ -253,7 +233,6 @@ def bin_events_numpy(events: np.ndarray, sensor_size: tuple[int, int], window_us
     x0, y0, w, h = _check_region(sensor_size, roi)
     if num_frames is None:
         num_frames = max(int(events["t"].max()) // win + 1, 0) if events.size else 0
-    from neuromap import memory
 
     memory.check(int(num_frames) * w * h + _NUMPY_EVENT_BYTES * events.size,
                  f"a stack of {int(num_frames):,} frames of {w}x{h}")
@@ -296,7 +275,6 @@ def bin_events(events: np.ndarray, sensor_size: tuple[int, int], window_us: int 
     if nf < 0:
         raise UserError(f"number of frames must be >= 0, got {num_frames}")
     fs = w * h
-    from neuromap import memory
 
     memory.check(nf * fs + _SINK, f"a stack of {nf:,} frames of {w}x{h}")
     flat = _zeros(nf * fs + _SINK)
@@ -382,7 +360,6 @@ class FrameStream:
         self.skip_empty = bool(skip_empty)
         _, _, w, h = self.roi
         self._fs = w * h
-        from neuromap import memory
 
         memory.check(2 * self.block_frames * self._fs, f"{source}: a block of {self.block_frames} frames of {w}x{h}")
         self._flat = np.zeros(self.block_frames * self._fs + _SINK, dtype=bool)

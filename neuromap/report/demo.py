@@ -10,6 +10,7 @@ import numpy as np
 import pandas as pd
 
 from neuromap.config import window_us
+from neuromap.machine import usable_cores
 from neuromap.report import figures
 from neuromap.report.page import Report
 
@@ -94,7 +95,7 @@ def build_report(out_dir, conditions, results, validate_dirs, energy_dirs, *, el
 camera; {ms} binary event frames; a {b}x{b} Andpool to a {side} image; six conductance LIF neurons, one per
 leg; a Gaussian leg classifier labels the moving leg during training; a "student" runs one CPG cycle of leg k
 per spike of neuron k), run end to end on neuromap's synthetic recordings. Every number below was measured
-by this run (`neuromap demo`, {elapsed_s:.0f} s on {platform.machine()} with {_ncpu()} cores{_workers(workers)}); the tables are
+by this run (`neuromap demo`, {elapsed_s:.0f} s on {platform.machine()} with {usable_cores()} cores{_workers(workers)}); the tables are
 also in `tables/*.csv`.""")
 
     # ---- claims -------------------------------------------------------------------------
@@ -180,12 +181,6 @@ is *false* (`neuromap.task.metrics`). Latency is from the movement's start.""")
 
 def _workers(n) -> str:
     return "" if n is None else f", steps as tasks on {n} Dask worker{'s' if n != 1 else ''}"
-
-
-def _ncpu() -> int:
-    import os
-
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
 
 
 #: "about ten iterations" (paper): judged strictly as 7..13 loops; 1 loop is a difference, not "holds".

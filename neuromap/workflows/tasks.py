@@ -21,6 +21,7 @@ import tempfile
 from pathlib import Path
 
 from neuromap.errors import UserError
+from neuromap.machine import usable_cores
 
 #: backends run in a fresh process per task (they fork their own workers)
 FRESH_PROCESS_BACKENDS = ("lava", "lava-fixed")
@@ -136,7 +137,7 @@ def dask_client(workers: int | None = None, scheduler: str | None = None):
         finally:
             client.close()
         return
-    n = workers or _ncpu()
+    n = workers or usable_cores()
     if n < 1:
         raise UserError("--workers must be >= 1")
     # worker processes that may start child processes (the HDF5 reader's sandbox, Lava's runner)
@@ -161,7 +162,3 @@ def _prepare_worker() -> None:
         import brian2  # noqa: F401
     except ImportError:  # the brian2 backend then reports itself missing when used
         pass
-
-
-def _ncpu() -> int:
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)

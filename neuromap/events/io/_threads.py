@@ -10,10 +10,9 @@ from typing import Iterator, Optional
 
 import numpy as np
 
+from neuromap.machine import usable_cores
 
-def usable_cores() -> int:
-    """CPUs this process may run on (its affinity mask where the platform has one)."""
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
 
 
 @contextlib.contextmanager

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from neuromap import machine
 from neuromap.errors import UserError
 from neuromap.events import CELEX5_SENSOR, Recording
 from neuromap.events.io import Format, Source, register, to_events
@@ -131,6 +132,43 @@ def _map(fileobj, members, path: Path):
     return mm
 
 
+class _Ahead:
+    """The pages of a mapped recording's next chunk, faulted in by a thread while the reader's
+    consumer packs this one (``MADV_POPULATE_READ`` through :func:`neuromap.machine.advise`, which
+    releases the interpreter lock): the disk read of chunk k+1 overlaps the work on chunk k, and
+    the consumer's page faults find the pages mapped. Why: with the kernel's read-ahead alone the
+    consumer waited on the disk for every chunk. The benchmark's 20 M-event stored npz (260 MB),
+    cold, 11 rounds side by side, 2026-12-25: 171.7 M events/s against 158.1 without the thread
+    (1.07x paired), the same warm (491 / 474)."""
+
+    def __init__(self, mm, members, n: int, total: int):
+        from concurrent.futures import ThreadPoolExecutor
+
+        self._pin = np.frombuffer(mm, dtype=np.uint8)     # (only for the map's address)
+        self.addr = self._pin.ctypes.data
+        self.columns = [(m.data_offset, m.dtype.itemsize) for m in members]
+        self.n, self.total = n, total
+        self.pool = ThreadPoolExecutor(1, thread_name_prefix="neuromap-npz")
+        self.next = self.pool.submit(self._load, 0)
+
+    def _load(self, done: int) -> None:
+        k = min(self.n, self.total - done)
+        for offset, size in self.columns:
+            a = self.addr + offset + done * size
+            if not machine.advise(a, k * size, machine.MADV_POPULATE_READ):
+                machine.advise(a, k * size, machine.MADV_WILLNEED)   # (older kernels: read ahead only)
+
+    def wait(self, done: int, k: int) -> None:
+        """Chunk ``[done, done + k)`` is mapped; the one after it is being mapped."""
+        self.next.result()
+        if done + k < self.total:
+            self.next = self.pool.submit(self._load, done + k)
+
+    def close(self) -> None:
+        self.pool.shutdown(wait=True, cancel_futures=True)
+        self._pin = None
+
+
 def _check_ratio(info: zipfile.ZipInfo, path: Path) -> None:
     if info.file_size > MAX_RATIO * max(info.compress_size, 1) and info.file_size > (1 << 20):
         raise UserError(f"{path}: member {info.filename} inflates {info.compress_size:,} bytes to "
@@ -208,7 +246,7 @@ def open_npz(path: Path) -> Source:
     def chunks(n: int):
         with zipfile.ZipFile(path) as zf:
             members = _open_members(zf, path)
-            raw = pool = ahead = None
+            raw = pool = ahead = pages = None
             try:
                 total = members[0].shape[0]
                 mapped = all(m.stored for m in members) and total > 0
@@ -218,6 +256,7 @@ def open_npz(path: Path) -> Source:
                     for m in members:
                         m.map_at(raw, m.f.tell())
                     mm = _map(raw, members, path)
+                    pages = _Ahead(mm, members, n, total)
                 elif total * sum(m.dtype.itemsize for m in members) >= PARALLEL_BYTES:
                     # compressed members: inflated side by side in threads (zlib releases the GIL),
                     # the next chunk while the registry packs this one
@@ -228,6 +267,7 @@ def open_npz(path: Path) -> Source:
                 while done < total:
                     k = min(n, total - done)
                     if mapped:
+                        pages.wait(done, k)
                         cols = tuple(m.view(mm, k) for m in members)
                     elif pool is None:
                         cols = tuple(m.read(k) for m in members)
@@ -245,6 +285,8 @@ def open_npz(path: Path) -> Source:
             finally:
                 if pool is not None:
                     pool.shutdown(wait=True, cancel_futures=True)
+                if pages is not None:
+                    pages.close()
                 for m in members:
                     m.close()
                 if raw is not None:
