@@ -77,6 +77,7 @@ from neuromap.errors import UserError
 from neuromap.events import (CELEX5_SENSOR, EVENT_DTYPE, Recording, _check_sensor, clone_events, concat_events,
                              copy_events, make_events)
 from neuromap.atomic import atomic_path
+from neuromap.events.io._buffers import ChunkPool
 from neuromap.events.io._lend import Batch, check_in_place
 
 #: First timestamps at or above this are taken as wall-clock time and shifted to start at 0.
@@ -565,38 +566,6 @@ class EventStream:
             self.t_first = int(t[0])
         self.n_events += ev.size
         return int(t[-1])
-
-
-class ChunkPool:
-    """Output chunks of ``n`` EVENT_DTYPE events, reused once nobody else holds them.
-
-    A fresh 16 MB array costs its first touch of every page (the kernel zeroes it: measured 1.6-1.8
-    CPU-ms per million events in the parent reading DAT and EVT2, as much as packing and checking
-    the events), unless
-    the allocator happens to hand back freed memory. :meth:`take` returns one of the last
-    :data:`KEEP` chunks it handed out whose only remaining reference is the pool's own (the caller
-    dropped it, and every view of it: CPython's reference count says so), else a new array. A
-    caller that keeps its chunks (:func:`read_recording`) gets a new array every time. Used for
-    the chunks the registry packs columns into and those the CSV parser and the EVT 2.0 / 3.0
-    kernels fill (``KEEP`` may be set per pool: the EVT 2.0 reader takes a block's chunks at once)."""
-
-    KEEP = 3
-
-    def __init__(self, n: int):
-        self.n = int(n)
-        self.chunks: list[np.ndarray] = []
-
-    def take(self) -> np.ndarray:
-        import sys
-
-        for c in self.chunks:
-            if sys.getrefcount(c) <= 3:   # the list's reference, the loop variable, the argument
-                return c
-        c = np.empty(self.n, EVENT_DTYPE)
-        if len(self.chunks) >= self.KEEP:
-            self.chunks.pop(0)
-        self.chunks.append(c)
-        return c
 
 
 _CHUNK_OK = []   # [kernel or None], compiled on first use (numba's import and compile cost ~1 s)

@@ -47,6 +47,7 @@ import numpy as np
 
 from neuromap import memory
 from neuromap.errors import UserError
+from neuromap.events.io import _buffers
 from neuromap.events.io._lend import Batch, checked_batch
 from neuromap.events.io._threads import in_page_cache, read_block, usable_cores
 
@@ -137,18 +138,16 @@ def chunks(path: Path, start: int, end: int, sid: int, ids, compression: int, n:
     validates. ``ids``: every stream id of the header; ``compression`` 0 (none) or 1/2 (LZ4).
     A thread reads the next window while the packets of this one are decoded, in two halves
     where a chunk's share is large. Memory: two windows, two scratch buffers, a few chunks."""
-    from neuromap.events.io import ChunkPool
-
     kern = kernels()
     scan, decode = kern["scan"], kern["decode"]
     ids = np.asarray(sorted(ids), np.int64)
-    pool = ChunkPool(n)
+    pool = _buffers.ChunkPool(n)
     meta = np.zeros((META_ROWS, 4), np.int64)
     tmp = np.empty(kern["tmp_bytes"] if compression else 16, np.uint8)     # (a peek's scratch)
-    scratch = [np.empty(1 << 20, np.uint8), np.empty(1 << 20, np.uint8)]
+    scratch = [_buffers.empty(1 << 20, np.uint8), _buffers.empty(1 << 20, np.uint8)]
     states = [np.zeros(3, np.int64), np.zeros(3, np.int64)]
     W, H = sensor()     # (the check's sensor: the file's, or the one the command line gives)
-    bufs = [np.empty(CARRY_BYTES + BLOCK_BYTES, np.uint8) for _ in "ab"]
+    bufs = [_buffers.empty(CARRY_BYTES + BLOCK_BYTES, np.uint8) for _ in "ab"]
     out, fill, chk = pool.take(), 0, _Check()
 
     def fail(code: int, at: int):
@@ -281,9 +280,11 @@ def chunks(path: Path, start: int, end: int, sid: int, ids, compression: int, n:
                 pos_file += got
                 bufs.reverse()
     finally:
-        window = tail = nxt = None
+        window = tail = nxt = first = None
         if mapped is not None:
             mapped.close()
         f.close()
+    _buffers.recycle(bufs)
+    _buffers.recycle(scratch)
     if fill:
         yield out[:fill]

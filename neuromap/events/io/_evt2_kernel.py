@@ -40,6 +40,7 @@ import numpy as np
 
 from neuromap.errors import UserError
 from neuromap.events import EVENT_DTYPE
+from neuromap.events.io import _buffers
 from neuromap.events.io._lend import Batch, checked_batch
 from neuromap.events.io._threads import read_block, second_thread
 
@@ -200,15 +201,13 @@ def chunks(path: Path, body: int, n: int, sensor) -> Iterator[Union[np.ndarray, 
     both write straight into the output chunks (the chunk where they meet gets records from
     both), none is copied. Memory: two blocks, the chunks a block's events fill, and what the
     consumer holds."""
-    from neuromap.events.io import ChunkPool
-
     decode, count = kernel()
     W, H = sensor()
     decode = functools.partial(decode, W=W, H=H)    # (the check's sensor)
     st = np.zeros(3, np.int64)
     block = min(BLOCK_BYTES, 4 * max(SPLIT_MIN_WORDS, 2 * n))      # about two chunks' words a block
-    bufs = [np.empty(block // 4, "<u4") for _ in "ab"]   # the block decoded, the next one read
-    pool = ChunkPool(n)
+    bufs = [_buffers.empty(block // 4, "<u4") for _ in "ab"]   # the block decoded, the next one read
+    pool = _buffers.ChunkPool(n)
     pool.KEEP = 4 + len(bufs[0]) // n      # (a block's chunks, and those the consumer holds)
     out, fill = pool.take(), 0
     share = FIRST_SHARE   # of a block's words decoded in this thread (:func:`_share`)
@@ -280,5 +279,7 @@ def chunks(path: Path, body: int, n: int, sensor) -> Iterator[Union[np.ndarray, 
             offset += got
             got = got_next
             bufs.reverse()
+        words = None
+    _buffers.recycle(bufs)
     if fill:
         yield out[:fill]

@@ -41,6 +41,7 @@ from typing import Iterator, Union
 import numpy as np
 
 from neuromap.events import EVENT_DTYPE, copy_events
+from neuromap.events.io import _buffers
 from neuromap.events.io._lend import Batch, checked_batch
 from neuromap.events.io._threads import read_block, second_thread
 
@@ -169,12 +170,10 @@ def chunks(path: Path, body: int, n: int, sensor) -> Iterator[Union[np.ndarray, 
     marked checked (the registry then looks only at its first and last timestamps), any other as
     an EVENT_DTYPE array the registry validates. A second thread reads the next block meanwhile.
     Memory: two blocks and a few chunks."""
-    from neuromap.events.io import ChunkPool
-
     decode = kernel()
     st = np.zeros(10, np.int64)
-    pool = ChunkPool(n + SPILL)
-    bufs = [np.empty(BLOCK_BYTES // 2, "<u2") for _ in "ab"]   # the block decoded, the next one read
+    pool = _buffers.ChunkPool(n + SPILL)
+    bufs = [_buffers.empty(BLOCK_BYTES // 2, "<u2") for _ in "ab"]   # the block decoded, the next one read
     out, fill = pool.take(), 0
     with second_thread("evt3") as ex, open(path, "rb", buffering=0) as f:
         f.seek(body)
@@ -202,5 +201,7 @@ def chunks(path: Path, body: int, n: int, sensor) -> Iterator[Union[np.ndarray, 
                 nxt_got = ahead.result() if ahead is not None else None
             got = nxt_got if ahead is not None else read_block(f, bufs[1])
             bufs.reverse()
+        words = None
+    _buffers.recycle(bufs)
     if fill:
         yield out[:fill]

@@ -34,7 +34,8 @@ import pandas as pd
 
 from neuromap.errors import UserError
 from neuromap.events import CELEX5_SENSOR, EVENT_DTYPE, Recording, copy_events
-from neuromap.events.io import ChunkPool, Format, Source, register
+from neuromap.events.io import Format, Source, register
+from neuromap.events.io import _buffers
 from neuromap.events.io._csv_pandas import pandas_chunks as _pandas_chunks
 from neuromap.events.io._threads import second_thread
 
@@ -113,9 +114,9 @@ def _fast_chunks(path: Path, n: int, skip_rows: int, state: dict):
         from neuromap.events.io._csv_kernel import parse_kernel
 
         parse = parse_kernel()
-        buf = np.empty(FAST_BLOCK + FAST_MAX_ROW, np.uint8)
+        buf = _buffers.empty(FAST_BLOCK + FAST_MAX_ROW, np.uint8)
         have, final, status = 0, False, 0
-        pool = ChunkPool(n)
+        pool = _buffers.ChunkPool(n)
         out = [pool.take(), 0]      # the chunk being filled, and its rows
 
         def emit(rows: np.ndarray):
@@ -141,7 +142,7 @@ def _fast_chunks(path: Path, n: int, skip_rows: int, state: dict):
                 mid = _line_after(buf, end // 2, end) if ex is not None and end >= SPLIT_MIN_BYTES else -1
                 if mid > 0:
                     if halves is None:     # (8 bytes the shortest row, "0,0,0,0\n")
-                        halves = [np.empty((len(buf) // 2 + FAST_MAX_ROW) // 8 + 2, EVENT_DTYPE) for _ in "12"]
+                        halves = [_buffers.empty((len(buf) // 2 + FAST_MAX_ROW) // 8 + 2, EVENT_DTYPE) for _ in "12"]
                     second = ex.submit(parse, buf, mid, end, final, halves[1], 0)
                     p1, k1, s1 = parse(buf, 0, mid, False, halves[0], 0)
                     p2, k2, s2 = second.result()
@@ -167,6 +168,9 @@ def _fast_chunks(path: Path, n: int, skip_rows: int, state: dict):
                     break
                 buf[:end - pos] = buf[pos:end]     # the row cut at the block's end comes first next time
                 have = end - pos
+    spare = [buf] + (halves or [])
+    del buf, halves
+    _buffers.recycle(spare)
     if out[1]:
         state["rows"] += out[1]
         yield out[0][:out[1]]
