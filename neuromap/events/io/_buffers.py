@@ -43,14 +43,14 @@ def empty(shape, dtype) -> np.ndarray:
     return np.empty(shape, dtype)
 
 
-def recycle(arrays: list, held: int = 0) -> None:
-    """Keep those of ``arrays`` (a list) that nothing but the list (and ``held`` more references
-    of the caller's) holds, as spares for :func:`empty`; the list is emptied."""
+def recycle(arrays: list) -> None:
+    """Keep those of ``arrays`` (a list) that nothing but the list holds, as spares for
+    :func:`empty`; the list is emptied."""
     keep = []
     for i in range(len(arrays)):
         a = arrays[i]
-        # references: the list, ``a``, getrefcount's argument, and the caller's own
-        if a.base is None and a.nbytes >= (1 << 20) and sys.getrefcount(a) <= 3 + held:
+        # references: the list, ``a``, getrefcount's argument
+        if a.base is None and a.nbytes >= (1 << 20) and sys.getrefcount(a) <= 3:
             keep.append(a)
         del a
     arrays.clear()

@@ -13,8 +13,6 @@ import numpy as np
 from neuromap.machine import usable_cores
 
 
-
-
 @contextlib.contextmanager
 def second_thread(name: str) -> Iterator[Optional[ThreadPoolExecutor]]:
     """One worker thread (``neuromap-NAME``) where the process may use two cores, else None; it is
