@@ -27,7 +27,20 @@ Fitting the chip is more than its cores: a profile whose capacities are Loihi 1'
 (its refractory clamp beyond the chip's, a decay beyond 12 bits: the run's model's
 ``meta['loihi1_cannot_hold']``, :func:`neuromap.energy.activity.loihi1_problems`, one definition
 with the refusal); such a run does not fit however few cores it takes, and the mapping says which
-limit fails (:meth:`ChipMapping.fit_text`)."""
+limit fails (:meth:`ChipMapping.fit_text`).
+
+A network imported from NIR (:func:`imported_limits`) is held to its own limits, not the default
+network's: on a Loihi 1 chip what ``lava-fixed`` refuses it by (a refractory period beyond 63
+steps, a weight exponent beyond 7: ``NetworkShape.loihi1_cannot_hold``, the one definition of
+:func:`neuromap.loihi.graph_mapping.loihi1_problems`) and its synapses beyond the whole chip's
+synaptic memory (at least ``weight_mantissa_bits`` bits per synapse held, a lower bound of
+NengoLoihi's count) make it not fit. Where the cores above are not enough to tell, the verdict is
+unknown (``fits`` None, :attr:`ChipMapping.unknown` says why), never "fits": the network's
+structure is unknown (its model directory not found); the profile's core count is the default
+network's; the synapses need more cores' synaptic memory than the cores derived; or the axons of
+its own populations (hidden and recurrent spikes) with the input's exceed a core's, which the
+derivation, placing only the input's axons, does not split. A derived count already beyond the
+chip is a lower bound: it does not fit either way."""
 from __future__ import annotations
 
 import math
@@ -56,29 +69,37 @@ class ChipMapping:
     derived: bool           # from the run's sizes and the profile's capacities (False: the profile's count)
     how: str                # the derivation, in words
     cannot_hold: tuple = () # what of the run's model the chip cannot hold, one phrase each (module docstring)
+    unknown: tuple = ()     # why the cores do not tell whether it fits, one phrase each (module docstring)
 
     @property
     def fits(self) -> bool | None:
         """The network on one chip: its cores within the chip's and nothing the chip cannot hold
-        (None: the chip's size is unknown and no limit is known to fail)."""
+        (None: the chip's size is unknown, or :attr:`unknown` says why the cores cannot tell, and
+        no limit is known to fail)."""
         if self.cannot_hold:
             return False
+        over = self.cores_per_chip is not None and self.derived and self.cores > self.cores_per_chip
+        if self.unknown:
+            return False if over else None
         return None if self.cores_per_chip is None else self.cores <= self.cores_per_chip
 
     def fit_text(self) -> str:
-        """Whether it fits, in words, with the limit that fails."""
+        """Whether it fits, in words, with the limit that fails (or why that is unknown)."""
         per = "chip size unknown" if self.cores_per_chip is None else f"{self.cores_per_chip} per chip"
         if self.cannot_hold:
             cores = ("" if self.cores_per_chip is None or self.cores > self.cores_per_chip
                      else f"; its {self.cores} core(s) alone would fit, {per}")
             return f"does NOT fit: {'; '.join(self.cannot_hold)}{cores}"
+        if self.unknown and self.fits is None:
+            return f"unknown whether it fits ({per}): {'; '.join(self.unknown)}"
         return {None: "chip size unknown", True: f"fits ({per})", False: f"does NOT fit ({per})"}[self.fits]
 
     def to_dict(self) -> dict:
         return {"cores": self.cores, "snn_cores": self.snn_cores, "input_fanout": self.input_fanout,
                 "input_parts": self.input_parts, "merge_cores": self.merge_cores, "andpool_cores": self.andpool_cores,
                 "hops_ew": self.hops_ew, "hops_ns": self.hops_ns, "cores_per_chip": self.cores_per_chip,
-                "fits": self.fits, "cannot_hold": list(self.cannot_hold), "fit": self.fit_text(),
+                "fits": self.fits, "cannot_hold": list(self.cannot_hold), "fit_unknown": list(self.unknown),
+                "fit": self.fit_text(),
                 "derived": self.derived, "derivation": self.how}
 
 
@@ -100,6 +121,43 @@ def _cannot_hold(c: Counters, profile: Profile) -> tuple:
     return tuple(f"Loihi 1 cannot hold this run's model ({p})" for p in c.meta.get("loihi1_cannot_hold", ()))
 
 
+def imported_limits(c: Counters, profile: Profile, parts: int, cores: int | None) -> tuple[tuple, tuple]:
+    """(what ``profile``'s chip cannot hold of ``c``'s imported network, why the ``cores`` derived
+    (None: the profile's count, not derived) cannot tell whether it fits), one phrase each
+    (module docstring); ((), ()) for the default network. ``parts``: P, the cores the inputs are split over."""
+    if not c.imported:
+        return (), ()
+    from neuromap.loihi.mapping import LOIHI1
+
+    net, m = c.network, profile.mapping
+    if net is None:
+        return (), (f"the imported network's structure is unknown, so its limits on the chip cannot be checked "
+                    f"({c.meta.get('network', 'no network model')})",)
+    holds, unknown = [], []
+    if cores is None:
+        unknown.append(f"the profile gives no per-core capacity, and its {m.cores} core(s) are the default "
+                       f"network's, not this imported network's")
+    if loihi1_chip(profile):
+        holds += [f"Loihi 1 cannot hold this run's network ({p})" for p in net.loihi1_cannot_hold]
+        bits, per = net.synapses * LOIHI1["weight_mantissa_bits"], LOIHI1["synaptic_memory_bits_per_core"]
+        need = math.ceil(bits / per)
+        what = (f"its {net.synapses} synapses held need at least {bits} bits of synaptic memory "
+                f"({LOIHI1['weight_mantissa_bits']}-bit weights), at least {need} core(s) of {per} bits")
+        if need > m.cores_per_chip:
+            holds.append(f"{what}, more than the chip's {m.cores_per_chip}")
+        elif cores is not None and need > cores:
+            unknown.append(f"{what}, more than the {cores} its neurons and axons take: neuromap does not place "
+                           f"the synapses")
+    A = m.axons_per_core
+    axons = net.population_axons + (c.n_inputs if parts == 1 else 0)
+    if cores is not None and A is not None and net.population_axons and axons > A:
+        unknown.append(f"{net.population_axons} neurons of its own populations send spikes to populations: with "
+                       + (f"the {c.n_inputs} inputs " if parts == 1 else "")
+                       + f"a core would take {axons} input axons, more than a core's {A}, and the derivation "
+                         f"places only the input's axons")
+    return tuple(holds), tuple(unknown)
+
+
 def _cores(items: int, per_core) -> int:
     """Cores ``items`` take at ``per_core`` each (None or inf: unlimited, one core)."""
     return 1 if per_core is None or per_core == math.inf else max(1, math.ceil(items / per_core))
@@ -111,9 +169,11 @@ def network_mapping(c: Counters, profile: Profile) -> ChipMapping:
     hops = (m.hops_ew, m.hops_ns, m.cores_per_chip)
     limits = _cannot_hold(c, profile)
     if m.axons_per_core is None and m.neurons_per_core is None:
+        holds, unknown = imported_limits(c, profile, 1, None)
         return ChipMapping(m.cores, m.snn_cores, m.snn_cores, 1, 0, 0, *hops, False,
                            f"the profile's count for the default network, not derived from this run's sizes (the "
-                           f"profile gives no per-core capacity): {m.cores_source or 'not stated'}", limits)
+                           f"profile gives no per-core capacity): {m.cores_source or 'not stated'}", limits + holds,
+                           unknown)
     A, K = m.axons_per_core, m.neurons_per_core
     cap = " and ".join(f"{x} {w}" for x, w in ((A, "input axons"), (K, "neurons")) if x is not None) + " per core"
     n, N = c.n_neurons, c.n_inputs
@@ -143,7 +203,8 @@ def network_mapping(c: Counters, profile: Profile) -> ChipMapping:
     total = ap + snn + merge
     how = (f"derived from this run's sizes with {cap}: {how}; {total} in all "
            f"(the profile's {m.cores} is the default network's: {m.cores_source or 'not stated'})")
-    return ChipMapping(total, snn, per, P, merge, ap, *hops, True, how, limits)
+    holds, unknown = imported_limits(c, profile, P, total)
+    return ChipMapping(total, snn, per, P, merge, ap, *hops, True, how, limits + holds, unknown)
 
 
 def derived_counts(c: Counters, profile: Profile, power: str = "always-on") -> dict:

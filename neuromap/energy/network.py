@@ -73,7 +73,11 @@ class NetworkShape:
     (zero weights included, as a dense synapse memory holds them), the non-zero weights of a sparse
     one. ``synapses_zero``: held synapses whose Loihi weight mantissa is 0; ``input_neurons``: the
     neurons of the populations the input projects into; ``input_synapses``: the synapses held from
-    the input (its fan-out)."""
+    the input (its fan-out). For whether a chip holds it (:mod:`neuromap.energy.derived`):
+    ``population_axons``, the neurons of the network's own populations whose spikes reach a
+    population (each needs an input axon on a core besides the input's; recurrent ones included),
+    and ``loihi1_cannot_hold``, what of it Loihi 1 cannot hold, one line each
+    (:func:`neuromap.loihi.graph_mapping.loihi1_problems`, the refusals of ``lava-fixed``)."""
 
     populations: dict       # name -> neurons, in the network's order
     output: str
@@ -82,6 +86,8 @@ class NetworkShape:
     input_neurons: int
     input_synapses: int
     model_dir: str
+    population_axons: int = 0
+    loihi1_cannot_hold: tuple = ()
 
     @property
     def n_neurons(self) -> int:
@@ -90,17 +96,19 @@ class NetworkShape:
     def to_dict(self) -> dict:
         return {"model": self.model_dir, "populations": dict(self.populations), "output": self.output,
                 "synapses": self.synapses, "synapses_zero_weight": self.synapses_zero,
-                "input_neurons": self.input_neurons, "input_synapses": self.input_synapses}
+                "input_neurons": self.input_neurons, "input_synapses": self.input_synapses,
+                "population_axons": self.population_axons, "loihi1_cannot_hold": list(self.loihi1_cannot_hold)}
 
 
 def shape(net, model_dir: str = "") -> NetworkShape:
     """The :class:`NetworkShape` of a :class:`neuromap.snn.graph.Network`."""
-    from neuromap.loihi.graph_mapping import map_network, proj_key
+    from neuromap.loihi.graph_mapping import loihi1_problems, map_network, proj_key
     from neuromap.snn.graph import is_sparse
 
     maps = map_network(net)
     held = zero = in_syn = 0
     fed = set()
+    sources = {p.name: np.zeros(p.n, bool) for p in net.populations}   # population neurons with a synapse held
     for pr in net.projections:
         fan = (pr.weight != 0) if is_sparse(pr.weight) else np.ones(pr.weight.shape, bool)
         mant = maps[pr.dst].weights[proj_key(pr)][0]
@@ -109,8 +117,11 @@ def shape(net, model_dir: str = "") -> NetworkShape:
         if pr.src == "input":
             fed.add(pr.dst)
             in_syn += int(fan.sum())
+        else:
+            sources[pr.src] |= fan.any(axis=0)
     pops = {p.name: int(p.n) for p in net.populations}
-    return NetworkShape(pops, net.output, held, zero, sum(pops[n] for n in fed), in_syn, str(model_dir))
+    return NetworkShape(pops, net.output, held, zero, sum(pops[n] for n in fed), in_syn, str(model_dir),
+                        int(sum(int(m.sum()) for m in sources.values())), tuple(loihi1_problems(maps)))
 
 
 def network_of(run_dir, summary: dict) -> NetworkShape:

@@ -146,6 +146,28 @@ def map_population(p, form, projs: list) -> PopMapping:
 SHIFT_UNIT = 2 ** SHIFT  # 64: Loihi MSB-aligns a_in and vth by 6 bits
 
 
+def loihi1_problems(maps: dict) -> list[str]:
+    """Every reason Loihi 1 cannot hold the mapping ``maps`` (:func:`map_network`), one line each
+    (empty: it holds all of it): a refractory period beyond ``REFRACTORY_MAX`` clamped steps, a
+    weight exponent beyond ``WEIGHT_EXP_MAX`` (:func:`check_loihi_weights` says why each matters).
+    The one definition of what ``lava-fixed`` refuses a mapped network by, and of what the energy's
+    "fits" on a Loihi 1 chip refuses it by (:mod:`neuromap.energy.derived`)."""
+    out = []
+    for name, m in maps.items():
+        if m.refractory_steps > REFRACTORY_MAX:
+            out.append(f"node {name!r}: its refractory period is {m.refractory_steps} clamped steps after a "
+                       f"spike, and Loihi 1 holds at most {REFRACTORY_MAX} ({REFRACTORY_SOURCE}), so lava-fixed "
+                       f"cannot run this network (shorten its refractory period, or use another backend)")
+        for key, (w, e) in m.weights.items():
+            if e > WEIGHT_EXP_MAX:
+                top = float(np.max(np.abs(w))) * 2.0 ** e / m.scale
+                out.append(f"node {name!r}: the weights of {key} reach {top:.3g} times its threshold and "
+                           f"need weight_exp {e}; Loihi's largest is "
+                           f"{WEIGHT_EXP_MAX} (8-bit mantissas x 2^-8..2^7), so lava-fixed cannot run this "
+                           f"network (scale its weights down or raise its thresholds)")
+    return out
+
+
 def check_loihi_weights(maps: dict) -> None:
     """UserError unless every weight exponent of the mapping ``maps`` (:func:`map_network`) is one
     Loihi has (at most ``WEIGHT_EXP_MAX``). Why: a larger one is only a number to Lava's CPU
@@ -154,19 +176,10 @@ def check_loihi_weights(maps: dict) -> None:
     weight_exp 10, gave 155 spikes where the float model gives 331). Likewise every population's
     refractory period must fit Loihi 1's (at most ``LOIHI1["refractory_max_steps"]`` = 63 clamped
     steps, :data:`neuromap.loihi.mapping.REFRACTORY_SOURCE`; :func:`neuromap.loihi.mapping.check_loihi1`
-    for the paper's network): Lava's simulator runs a longer clamp, the chip has none."""
-    for name, m in maps.items():
-        if m.refractory_steps > REFRACTORY_MAX:
-            raise UserError(f"node {name!r}: its refractory period is {m.refractory_steps} clamped steps after a "
-                            f"spike, and Loihi 1 holds at most {REFRACTORY_MAX} ({REFRACTORY_SOURCE}), so lava-fixed "
-                            f"cannot run this network (shorten its refractory period, or use another backend)")
-        for key, (w, e) in m.weights.items():
-            if e > WEIGHT_EXP_MAX:
-                top = float(np.max(np.abs(w))) * 2.0 ** e / m.scale
-                raise UserError(f"node {name!r}: the weights of {key} reach {top:.3g} times its threshold and "
-                                f"need weight_exp {e}; Loihi's largest is "
-                                f"{WEIGHT_EXP_MAX} (8-bit mantissas x 2^-8..2^7), so lava-fixed cannot run this "
-                                f"network (scale its weights down or raise its thresholds)")
+    for the paper's network): Lava's simulator runs a longer clamp, the chip has none. The first of
+    :func:`loihi1_problems` is the error."""
+    if problems := loihi1_problems(maps):
+        raise UserError(problems[0])
 
 
 def map_network(net) -> dict:
