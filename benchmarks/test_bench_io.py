@@ -57,6 +57,11 @@ from neuromap.events import EVENT_DTYPE, Recording
 
 N_EVENTS = int(os.environ.get("NEUROMAP_BENCH_IO_EVENTS", 20_000_000))
 ROUNDS = int(os.environ.get("NEUROMAP_BENCH_IO_ROUNDS", 7))
+#: expelliarmus' read buffer (its ``buff_size``) for the library alone: its fastest setting.
+#: Measured, expelliarmus alone on 20 M-event files: 2.53-2.63 ms per million events with 1 << 16
+#: against 2.64-2.81 with 1 << 20 (DAT), 2.76-2.78 against 2.98-3.01 (EVT2); 4096, its default,
+#: 2.82-3.31 (2026-12-24, when neuromap's decoder process ran expelliarmus with it).
+EXPELLIARMUS_BUFFER = 1 << 16
 SENSOR = (1280, 800)
 DURATION_US = N_EVENTS          # 1 M events/s
 FORMATS = (".npz", ".npz(stored)", ".csv", ".h5", ".aedat4", ".dat", ".raw", ".raw(evt3)")
@@ -141,8 +146,6 @@ def _library(ext: str, p: Path) -> int:
         return sum(len(pk["events"]) for pk in aedat.Decoder(str(p)) if "events" in pk)
     if ext in (".dat", ".raw"):
         from expelliarmus import Wizard
-
-        from neuromap.events.io._worker import EXPELLIARMUS_BUFFER   # its fastest setting, as neuromap's
 
         w = Wizard(encoding="dat" if ext == ".dat" else "evt2", fpath=p, chunk_size=1_000_000,
                    buff_size=EXPELLIARMUS_BUFFER)

@@ -17,7 +17,7 @@ from neuromap.events import io
 from neuromap.cli import main
 from neuromap.errors import UserError
 from neuromap.events import EVENT_DTYPE, Recording, make_events
-from neuromap.events.io import _sandbox, _striped, _threads, hdf5, npz, prophesee
+from neuromap.events.io import _sandbox, _threads, hdf5, npz, prophesee
 
 WRITABLE = (".npz", ".csv", ".h5", ".hdf5", ".aedat4", ".dat", ".raw")
 SENSOR = (64, 48)
@@ -1059,8 +1059,7 @@ def test_output_chunks_are_reused_only_when_nobody_holds_them(tmp_path, ext):
     seen = set()
     for c in io.iter_chunks(p, 1000):
         seen.add(c.__array_interface__["data"][0])
-    # (DAT's full chunks are the decoder's shared-memory slots themselves, lent and given back)
-    assert len(seen) <= (_sandbox.N_SLOTS if ext == ".dat" else io.ChunkPool.KEEP)
+    assert len(seen) <= io.ChunkPool.KEEP
     kept = list(io.iter_chunks(p, 1000))
     np.testing.assert_array_equal(np.concatenate(kept), ev)
     assert len({c.__array_interface__["data"][0] for c in kept}) == len(kept)
@@ -1068,7 +1067,7 @@ def test_output_chunks_are_reused_only_when_nobody_holds_them(tmp_path, ext):
     np.testing.assert_array_equal(np.concatenate(views), ev["t"])
 
 
-# ------------------------------------------------------------------ DAT / EVT2 chunks lent from shared memory
+# ------------------------------------------------------------------ DAT / EVT2 files as expelliarmus writes them
 def _native(tmp_path, enc: str, ev: np.ndarray, name: str, sensor=SENSOR) -> "Path":
     """``ev`` (any t, x, y, p values, expelliarmus' record) saved by expelliarmus as DAT or EVT2
     with a header that gives ``sensor``."""
@@ -1093,55 +1092,16 @@ def _records(ev: np.ndarray) -> np.ndarray:
     return out
 
 
-def _lent(chunk: np.ndarray) -> bool:
-    """Whether a chunk lies in a decoder's shared memory (a view of a slot, no copy)."""
-    return chunk.base is not None and chunk.base.dtype == np.uint8 and not chunk.base.flags.owndata
-
-
-@pytest.mark.parametrize("ext", (".dat",))
-def test_dat_chunks_are_lent_from_shared_memory_and_stay_valid(tmp_path, ext):
-    """Full chunks of DAT (expelliarmus' records, EVENT_DTYPE's layout) are the decoder's
-    shared memory itself, checked in place. (EVT2 is decoded in this process:
-    tests/test_io_evt2_kernel.py.) A slot goes back to the decoder only once nobody holds
-    the chunk: chunks kept while the same worker decodes other files, or after the stream was
-    abandoned (its worker killed), keep their events."""
-    ev = _events(12_000, t_max=10_000_000)
-    p = _write(tmp_path, Recording(ev, SENSOR, None), ext)
-    q = _write(tmp_path, Recording(_events(12_000, seed=9, t_max=10_000_000), SENSOR, None), ext, name="other")
-    chunks = [c.copy() if _lent(c) else None for c in io.iter_chunks(p, 1000)]
-    assert all(c is not None for c in chunks)                  # every chunk lent (12 full ones)
-    np.testing.assert_array_equal(np.concatenate(chunks), ev)
-    kept = list(io.iter_chunks(p, 1000))                       # kept: at most MAX_LENT stay lent
-    assert 1 <= sum(_lent(c) for c in kept) <= _sandbox.MAX_LENT
-    for _ in range(3):
-        assert len(io.read_recording(q)) == 12_000              # other files through the same workers
-        for c in io.iter_chunks(q, 1000):
-            pass
-    np.testing.assert_array_equal(np.concatenate(kept), ev)
-    it = io.iter_chunks(p, 1000)
-    first, second = next(it), next(it)
-    it.close()                                                  # abandoned: the worker is killed
-    for c in io.iter_chunks(q, 1000):
-        pass
-    np.testing.assert_array_equal(np.concatenate([first, second]), ev[:2000])
-    rec = io.read_recording(p)                                  # a recording owns its events
-    assert rec.events.flags.owndata and not _lent(rec.events)
-    del kept, first, second, c
-    seen = {c.__array_interface__["data"][0] for c in io.iter_chunks(p, 1000)}
-    assert len(seen) <= _sandbox.N_SLOTS                        # the slots came back
-
-
 @pytest.mark.parametrize("enc,ext", (("dat", ".dat"), ("evt2", ".raw")))
 def test_lent_chunks_are_refused_as_the_packed_ones_are(tmp_path, monkeypatch, enc, ext):
-    """A full batch that fails the in-place check goes down the packing path, which names the
-    event: the same messages with and without lending (DAT), with and without the kernel's check
-    (EVT2, neuromap's own decoder)."""
+    """A full batch that fails the kernel's check (DAT, EVT2: neuromap's own decoders) goes down
+    the packing path, which names the event: the same messages with and without the check."""
     ev = _records(_events(4000, t_max=1_000_000))
     cases = [("x", 2500, 64, "event 2500 at (x=64"), ("y", 3999, 48, "outside the 64x48 sensor"),
              ("t", 1200, 5, "not time-sorted" if enc == "dat" else "decrease at event 1200"),
              ("x", 1999, -3, "event 1999 at")]       # (14 or 11 bits in the file: 16381 or 2045)
     if enc == "dat":                                   # (EVT2 has no encoding for p = 2)
-        cases.append(("p", 3001, 2, "polarity must be 0/1 or -1/+1, found [0, 1, 2]"))
+        cases.append(("p", 3001, 2, "event 3001 has polarity 2 (expected 0 or 1)"))
     for field, i, value, needle in cases:
         bad = ev.copy()
         bad[field][i] = value
@@ -1153,7 +1113,6 @@ def test_lent_chunks_are_refused_as_the_packed_ones_are(tmp_path, monkeypatch, e
         assert needle in got, (field, got)
     good = _native(tmp_path, enc, ev, f"good{ext}")
     chunks = list(io.iter_chunks(good, 1000, t0="first"))       # the shift is taken off in place
-    assert all(_lent(c) for c in chunks[:2]) or enc == "evt2"   # (EVT2: chunks of this process)
     np.testing.assert_array_equal(np.concatenate(chunks)["t"], ev["t"] - ev["t"][0])
 
 
@@ -1162,10 +1121,9 @@ def test_lent_chunks_are_refused_as_the_packed_ones_are(tmp_path, monkeypatch, e
 def test_in_place_check_agrees_with_the_packing_kernel(data):
     """The in-place check (`check_in_place`, max-reductions over two uint64 words an event) accepts a
     batch exactly when the packing path would accept it unchanged: every p 0 or 1, every
-    timestamp within 2**40 us of the origin, the rest as `_pack_checked` checks it. So does the
-    check in two steps (`check_batch` in the decoder, then `check_in_place` with `checked`)."""
+    timestamp within 2**40 us of the origin, the rest as `_pack_checked` checks it."""
     from neuromap.events.io import MAX_SPAN_US, _pack_checked
-    from neuromap.events.io._lend import check_batch, check_in_place
+    from neuromap.events.io._lend import check_in_place
 
     n = data.draw(st.integers(1, 40))
     W = data.draw(st.integers(1, 70))
@@ -1194,10 +1152,6 @@ def test_in_place_check_agrees_with_the_packing_kernel(data):
     except UserError:
         packed = False
     assert lent == packed, (lent, packed, rows, shift, last_t, max_gap, W, H)
-    # checked in two steps (a striped read): the batch alone in the decoder, then its ends here
-    alone = check_batch(rows, W, H, max_gap)
-    assert check_in_place(rows, shift, last_t, W, H, max_gap, MAX_SPAN_US,
-                          checked=(W, H, int(max_gap or 0)) if alone else None) == lent
 
 
 def _mutants(tmp_path, good: bytes, body: int, ext: str, rng, k: int = 30):
@@ -1211,57 +1165,31 @@ def _mutants(tmp_path, good: bytes, body: int, ext: str, rng, k: int = 30):
         yield f
 
 
-@pytest.mark.parametrize("ext", (".dat",))
-def test_damaged_files_read_the_same_with_and_without_lending(tmp_path, monkeypatch, ext):
-    """Random byte mutations of a DAT file (EVT2's: tests/test_io_evt2_kernel.py) read at 500-event chunks (every full batch a
-    lending candidate): the same events, or the same error, as with lending turned off."""
+def test_damaged_dat_files_read_the_same_with_and_without_the_kernels_check(tmp_path, monkeypatch):
+    """Random byte mutations of a DAT file (EVT2's: tests/test_io_evt2_kernel.py) read at
+    500-event chunks (every full chunk checked by the kernel, the registry then looks only at its
+    ends): the same events, or the same error, as with every chunk packed and checked by the
+    registry."""
     ev = _events(5000, t_max=1_000_000)
-    good = _write(tmp_path, Recording(ev, SENSOR, None), ext).read_bytes()
+    good = _write(tmp_path, Recording(ev, SENSOR, None), ".dat").read_bytes()
     _, body, _ = prophesee._header_lines(good, stop_at_end=False)
     rng = np.random.default_rng(11)
+    real = io.check_in_place
+    trusted = []
 
-    lent = []
+    def spy(*a, checked=None, **kw):
+        trusted.append(checked is not None)
+        return real(*a, checked=checked, **kw)
 
-    def outcome(f):
-        try:
-            chunks = list(io.iter_chunks(f, 500))
-            lent.append(sum(_lent(c) for c in chunks))
-            return np.concatenate(chunks).copy()
-        except UserError as exc:
-            return str(exc)
-
-    for f in _mutants(tmp_path, good, body, ext, rng):
-        got = outcome(f)
+    for f in _mutants(tmp_path, good, body, ".dat", rng):
+        with monkeypatch.context() as m:
+            m.setattr(io, "check_in_place", spy)
+            got = _outcome(f)
         with monkeypatch.context() as m:
             m.setattr(io, "check_in_place", lambda *a, **kw: False)
-            want = outcome(f)
-        if isinstance(want, str):
-            assert got == want
-        else:
-            assert not isinstance(got, str), got
-            np.testing.assert_array_equal(got, want)
-    assert sum(lent) > 0     # the mutated files that read went through lending too
-
-
-# ------------------------------------------------------------- striped decoding (two decoders)
-def count_striped(monkeypatch) -> list:
-    """The stripe sizes (or plans) of the reads decoded in stripes from now on, as they happen."""
-    calls = []
-    real = _striped.striped
-
-    def counted(*a, **kw):
-        calls.append(a[3])
-        return real(*a, **kw)
-
-    monkeypatch.setattr(_striped, "striped", counted)
-    return calls
-
-
-@pytest.fixture
-def small_stripes(monkeypatch):
-    """Stripes of two chunks (the smallest), and a count of the reads that were striped."""
-    monkeypatch.setattr(_striped, "STRIPE_MIN_EVENTS", 0)
-    return count_striped(monkeypatch)
+            want = _outcome(f)
+        _same(got, want)
+    assert sum(trusted) > 0     # the mutated files that read went through the kernel's check too
 
 
 def _outcome(f, n=500):
@@ -1272,12 +1200,6 @@ def _outcome(f, n=500):
         return str(exc)
 
 
-def _one_decoder(f, n=500):
-    with pytest.MonkeyPatch.context() as m:
-        m.setattr(_striped, "stripe_events", lambda *a, **kw: None)
-        return _outcome(f, n)
-
-
 def _same(got, want) -> None:
     if isinstance(want, str) or isinstance(got, str):
         assert got == want
@@ -1285,76 +1207,11 @@ def _same(got, want) -> None:
         np.testing.assert_array_equal(got, want)
 
 
-def test_striped_dat_carries_the_32_bit_wraps(tmp_path, small_stripes):
-    """DAT stores 32-bit timestamps; a decoder starting a stripe does not know how many wraps came
-    before it, and the parent adds them: timestamps right across 2**32 k at a stripe boundary
-    (events 1999 and 2000) and 186 wraps in all come out as written."""
-    n = 8000
-    t = (50 * 2 ** 32 - 1999 * 10 ** 8 - 5 * 10 ** 7) + np.arange(n, dtype=np.int64) * 10 ** 8
-    assert t[1999] // 2 ** 32 < t[2000] // 2 ** 32
-    rec = _records(_events(n))
-    rec["t"] = t
-    f = _native(tmp_path, "dat", rec, "wraps.dat")
-    got = _outcome(f, 500)
-    assert small_stripes == [1000]
-    np.testing.assert_array_equal(got["t"], t - (int(t[0]) >> 32 << 32))   # (the wraps before event 0 are lost)
-    _same(got, _one_decoder(f, 500))
-
-
-@pytest.mark.parametrize("ext", (".dat",))
-def test_damaged_files_read_the_same_striped(tmp_path, small_stripes, ext):
-    """Random byte mutations of a DAT file decoded in 1000-event stripes by two decoders:
-    the same events, or the same error, as one decoder gives."""
-    ev = _events(6500, t_max=2_000_000)
-    good = _write(tmp_path, Recording(ev, SENSOR, None), ext).read_bytes()
-    _, body, _ = prophesee._header_lines(good, stop_at_end=False)
-    rng = np.random.default_rng(5)
-    failed = 0
-    for f in _mutants(tmp_path, good, body, ext, rng):
-        want = _one_decoder(f)
-        _same(_outcome(f), want)
-        failed += isinstance(want, str)
-    assert len(small_stripes) == 30 and 0 < failed < 30
-
-
-@pytest.mark.parametrize("ext", (".dat",))
-def test_striped_chunks_kept_abandoned_and_refused(tmp_path, small_stripes, ext):
-    """A striped read lends chunks from both decoders' memory: chunks kept by the consumer keep
-    their events while the same decoders read other files; a striped stream abandoned half-way
-    leaves no stuck decoder; an event refused in the fourth stripe gives one decoder's message."""
-    ev = _events(9000, t_max=10_000_000)
-    p = _write(tmp_path, Recording(ev, SENSOR, None), ext)
-    kept = list(io.iter_chunks(p, 500))
-    assert sum(_lent(c) for c in kept) >= 2
-    for _ in range(3):
-        _same(_outcome(p, 500), ev)
-    np.testing.assert_array_equal(np.concatenate(kept), ev)
-    it = io.iter_chunks(p, 500)
-    head = [next(it).copy() for _ in range(5)]
-    it.close()
-    np.testing.assert_array_equal(np.concatenate(head), ev[:2500])
-    _same(_outcome(p, 500), ev)
-    assert all(w.alive() for w in _sandbox._idle)
-    bad = _records(ev)
-    bad["x"][3500] = 64
-    f = _native(tmp_path, "dat" if ext == ".dat" else "evt2", bad, f"bad{ext}")
-    msg = _outcome(f, 500)
-    assert "event 3500 at (x=64" in msg
-    assert msg == _one_decoder(f, 500)
-
-
-def test_stripe_policy(tmp_path):
-    """Striped only for files of two stripes or more (stripes of at least STRIPE_MIN_EVENTS and two
-    chunks), chunks no larger than a slot, and files in the page cache."""
-    n = 1_000_000
-    assert _striped.stripe_events(n, 2 * _striped.STRIPE_MIN_EVENTS - 1) is None
-    assert _striped.stripe_events(n, 2 * _striped.STRIPE_MIN_EVENTS) == _striped.STRIPE_MIN_EVENTS
-    assert _striped.stripe_events(300_000, 10 ** 8) == 2_100_000      # a multiple of the chunk
-    assert _striped.stripe_events(2_000_000, 10 ** 9) is None        # larger than a slot
+def test_page_cache_probe(tmp_path):
+    """Whether a file is in the page cache (the AEDAT4 and DAT kernels then read its memory map)."""
     f = tmp_path / "f.bin"
     f.write_bytes(b"\0" * 100_000)
     assert _threads.in_page_cache(f)                                  # just written
-    assert _striped.stripe_events(n, 10 ** 8, f) == _striped.STRIPE_MIN_EVENTS
     assert not _threads.in_page_cache(tmp_path / "missing")
 
 

@@ -28,7 +28,7 @@ def _rec(n, seed=0):
     return Recording(ev, SENSOR, 10 * n)
 
 
-@pytest.mark.parametrize("ext", [".raw", ".csv", ".aedat4", ".npz", ".h5"])
+@pytest.mark.parametrize("ext", [".dat", ".raw", ".csv", ".aedat4", ".npz", ".h5"])
 def test_chunks_a_consumer_holds_are_never_reused(tmp_path, ext):
     """Chunks kept whole, and chunks of which only a view is kept, keep their events while the
     same file and another one are read again and again (each read recycles what it may)."""

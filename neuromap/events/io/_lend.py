@@ -86,20 +86,6 @@ def checked_batch(rows: np.ndarray, W: int, H: int, max_gap=None) -> Batch:
 _KERNEL = []   # [kernel or None], compiled on first use
 
 
-_WARM = []     # [True] once the kernel has run in this process
-
-
-def warm() -> None:
-    """Load the kernel for the types it is called with (numba's import and its cache: 0.3-0.5 s)."""
-    if not _WARM and check_batch(np.zeros(2, EVENT_DTYPE), 1, 1, None):
-        _WARM.append(True)
-
-
-def kernel_ready() -> bool:
-    """Whether :func:`warm` has loaded the kernel in this process (or in the one it was forked from)."""
-    return bool(_WARM)
-
-
 def _kernel():
     """A numba kernel over the records read as two little-endian uint64 words an event (t; then
     x | y << 16 | p << 32 in the low five bytes): unsigned max-reductions only, no branch in the
@@ -134,21 +120,6 @@ def _kernel():
         except ImportError:  # pragma: no cover
             _KERNEL.append(None)
     return _KERNEL[0]
-
-
-def check_batch(rows: np.ndarray, W: int, H: int, max_gap) -> bool:
-    """The part of :func:`check_in_place` that needs nothing from outside the batch (shift 0, no
-    previous timestamp, no span): what a decoder process runs on a batch it has just written, while
-    the records are in its cache. The registry then looks only at the first and last timestamps
-    (``checked``)."""
-    k = _kernel()
-    if k is None or W > 32768 or H > 32768 or not rows.flags.c_contiguous or rows.dtype.itemsize != 16:
-        return False
-    if not rows.size:
-        return True
-    lim = int(max_gap) if max_gap else 2 ** 63
-    return bool(k(rows.view(np.uint64), np.uint64(0), np.uint64(2 ** 63), np.uint64(lim),
-                  np.uint64(W), np.uint64(H)))
 
 
 def check_in_place(rows: np.ndarray, shift: int, last_t, W: int, H: int, max_gap, span: int,

@@ -1,4 +1,5 @@
-"""Run the native event decoders (aedat, expelliarmus) in disposable child processes.
+"""Run the native event decoders (aedat for Zstandard AEDAT4 files and the ones neuromap's kernel
+does not parse, h5py) in disposable child processes.
 
 Why: on damaged files these libraries can abort the interpreter or loop forever (measurements in
 :mod:`neuromap.events.io._worker`). Design:
@@ -8,8 +9,7 @@ Why: on damaged files these libraries can abort the interpreter or loop forever 
 * a **worker** serves any number of files over a socket, and hands the decoded events over in a
   shared-memory file (four 16 MB slots, a memfd; the socket carries only their slot numbers); an
   idle worker is kept for reuse (at most :data:`MAX_IDLE`), one that crashed, stalled or was
-  abandoned mid-file is killed and replaced (one fork, tens of ms); two workers may decode one
-  file at once (:mod:`neuromap.events.io._striped`);
+  abandoned mid-file is killed and replaced (one fork, tens of ms);
 * the parent waits for each message at most :data:`TIMEOUT_S` seconds (environment variable
   ``NEUROMAP_DECODER_TIMEOUT_S``); a decoder that makes no progress for that long is killed and the
   file reported as damaged.
@@ -154,7 +154,7 @@ class _Worker:
                 _zygote = None
                 if attempt:
                     raise UserError("cannot start a decoder process (the decoder zygote does not answer; "
-                                    "are aedat and expelliarmus importable?)") from None
+                                    "are aedat and h5py importable?)") from None
         self.owner = os.getpid()
         #: slots handed on as chunks (:class:`Batch`): slot -> weak reference to the array all its
         #: views hang from; acknowledged to the worker once that array is gone
@@ -255,14 +255,13 @@ def _records(buf: bytes):
         pos += size
 
 
-def _give_back(ws, slot: Optional[int], source, label: str) -> None:
-    """Acknowledge ``slot`` to worker ``ws[0]`` (None: to each of ``ws``, its lent slots whose chunks are gone)."""
+def _give_back(w: _Worker, slot: Optional[int], source, label: str) -> None:
+    """Acknowledge ``slot`` to worker ``w`` (None: its lent slots whose chunks are gone)."""
     try:
         if slot is None:
-            for w in ws:
-                w.reclaim()
+            w.reclaim()
         else:
-            ws[0].conn.send_bytes(b"A" + bytes([slot]))
+            w.conn.send_bytes(b"A" + bytes([slot]))
     except (OSError, EOFError):
         raise UserError(f"{source}: the {label} decoder crashed on this file; the file is "
                         f"damaged or not a valid {label} file") from None
@@ -289,14 +288,12 @@ def _request(w: _Worker, req: dict, source, label: str) -> None:
         raise UserError(f"{source}: the {label} decoder process could not be reached") from None
 
 
-def _replies(w: _Worker, source, label: str, peers=()) -> Iterator[Union[dict, np.ndarray, tuple, Batch]]:
-    """The replies of ``w`` to its request, to their end (:func:`stream`); ``peers``: the list of
-    workers whose lent slots are given back meanwhile (one striped read's; ``w`` leaves it at its end).
-    A worker whose end says ``no_kernel`` is not kept (a new fork has the batch check, ``_worker``)."""
+def _replies(w: _Worker, source, label: str) -> Iterator[Union[dict, np.ndarray, tuple, Batch]]:
+    """The replies of ``w`` to its request, to their end (:func:`stream`)."""
     done = False
     try:
         while not done:
-            _give_back(peers or (w,), None, source, label)
+            _give_back(w, None, source, label)
             if not w.conn.poll(TIMEOUT_S):
                 raise UserError(f"{source}: the {label} decoder made no progress for {TIMEOUT_S:g} s "
                                 f"(the file is probably damaged)")
@@ -321,8 +318,6 @@ def _replies(w: _Worker, source, label: str, peers=()) -> Iterator[Union[dict, n
                                 base = np.frombuffer(w.shm, dtype=np.uint8, count=count * st.itemsize,
                                                      offset=slot * SLOT_BYTES)
                                 batch = Batch(base, st, msg["fields"])
-                                if isinstance(msg.get("checked"), list) and len(msg["checked"]) == 3:
-                                    batch.checked = tuple(int(v) for v in msg["checked"])
                                 items.append((batch, slot))
                                 continue
                             rows = np.frombuffer(w.shm, dtype=st, count=count, offset=slot * SLOT_BYTES)
@@ -355,7 +350,7 @@ def _replies(w: _Worker, source, label: str, peers=()) -> Iterator[Union[dict, n
                     elif tag == b"J":
                         msg = json.loads(bytes(payload).decode())
                         if msg.get("end") or "error" in msg or "user_error" in msg:
-                            done = not msg.get("no_kernel")  # idle again, whatever the consumer does now
+                            done = True     # idle again, whatever the consumer does now
                         items.append(msg)
                     else:
                         raise ValueError(f"unknown record {tag!r}")
@@ -364,7 +359,7 @@ def _replies(w: _Worker, source, label: str, peers=()) -> Iterator[Union[dict, n
             for item in items:
                 if isinstance(item, tuple) and len(item) == 2 and isinstance(item[0], Batch):
                     batch, slot = item      # (the Batch's drop() lets go of the slot, not this tuple)
-                    _give_back(peers or (w,), None, source, label)
+                    _give_back(w, None, source, label)
                     batch.can_lend = len(w.lent) < MAX_LENT
                     yield batch         # cols valid until the consumer asks for the next item
                     ref = batch.drop()
@@ -372,13 +367,13 @@ def _replies(w: _Worker, source, label: str, peers=()) -> Iterator[Union[dict, n
                     if ref is not None:
                         w.lent[slot] = ref
                     else:
-                        _give_back((w,), slot, source, label)
+                        _give_back(w, slot, source, label)
                     continue
                 if isinstance(item, tuple) and len(item) == 2 and isinstance(item[0], tuple):
                     cols, slot = item
                     yield cols          # valid until the consumer asks for the next item
                     del cols
-                    _give_back((w,), slot, source, label)
+                    _give_back(w, slot, source, label)
                     continue
                 if isinstance(item, dict):
                     if "user_error" in item:
@@ -392,8 +387,6 @@ def _replies(w: _Worker, source, label: str, peers=()) -> Iterator[Union[dict, n
         done = False
         raise
     finally:
-        if w in peers:
-            peers.remove(w)     # no longer this read's: another may take it once released
         if done:
             _release(w)
         else:

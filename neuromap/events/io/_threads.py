@@ -1,6 +1,6 @@
-"""The second thread of neuromap's in-process readers (the CSV parser, the EVT 2.0 and EVT 3.0
+"""The second thread of neuromap's in-process readers (the CSV parser, the DAT, EVT 2.0 and EVT 3.0
 kernels), their block reads, how many cores they may use, and whether a file is in the page cache
-(which decides how some readers read it: the AEDAT4 kernel, DAT's stripes)."""
+(which decides how the AEDAT4 and DAT kernels read it: from its memory map, or in blocks)."""
 from __future__ import annotations
 
 import contextlib
@@ -35,9 +35,9 @@ def read_block(f, buf: np.ndarray) -> int:
 
 def in_page_cache(path, samples: int = 8) -> bool:
     """Whether ``samples`` bytes spread over the file are in the page cache (``RWF_NOWAIT`` reads).
-    Why: a file read from disk is bound by the disk, and two decoders reading two places of it
-    were slower than one (measured, 20 M-event DAT file not in the cache: 6.7-8.5 ms per million
-    events striped against 5.8-6.3 with one decoder; EVT 2.0 4.5-5.7 against 5.1-5.9)."""
+    Why: a file in the cache is read fastest from its memory map (no copy), one on disk in blocks
+    read ahead by a thread (a fault at a time on a map waits for the disk; a truncated file gives
+    a short read, not SIGBUS)."""
     flag = getattr(os, "RWF_NOWAIT", None)
     if flag is None:
         return False

@@ -7,9 +7,7 @@ module, so splitting it would only move imports into the sandboxed interpreter.
 Measured on damaged files (random byte mutations of small valid files): ``aedat`` 2.3 aborts the
 interpreter on about 1 in 100 ("panic in a destructor during cleanup", SIGABRT) and raises a Rust
 ``PanicException`` (a BaseException) on about 1 in 10; ``dv-processing`` 2.0.4 loops forever on
-some; ``expelliarmus`` 1.1 loops forever when a header line has no newline, prints ``ERROR:``/
-``WARNING:`` lines on stdout, and stops silently (returning fewer events) on an unknown event type;
-HDF5 2.0.0 (in h5py 3.16) loops forever, holding the GIL, on a file with three bytes shifted.
+some; HDF5 2.0.0 (in h5py 3.16) loops forever, holding the GIL, on a file with three bytes shifted.
 So each decoder runs here, with stdout/stderr sent to /dev/null and an address-space limit, and
 talks to the parent over a socket. Workers are forked from a *zygote* (:func:`zygote_main`): one
 clean interpreter per neuromap process that has imported numpy and the decoders, so a new worker
@@ -21,8 +19,8 @@ Protocol (see :func:`serve`): the parent sends a JSON request; the worker answer
 the parent packs them into EVENT_DTYPE and validates them in one pass straight out of the slot, or,
 for records that already have EVENT_DTYPE's layout, checks them in place and lends the slot itself
 as the chunk, acknowledging it only once that chunk is gone, while the worker decodes the next
-batch into another slot; expelliarmus' C decoder and HDF5
-write straight into the slot, aedat's records are copied in, each batch to its
+batch into another slot; HDF5
+writes straight into the slot, aedat's records are copied in, each batch to its
 place in the slot, never joined first), ``b"S"`` (EVENT_DTYPE
 events in a slot),
 ``b"C"`` + raw EVENT_DTYPE bytes, or ``b"J"`` + json
@@ -45,38 +43,12 @@ try:  # imported here so that the zygote has them loaded once
 except Exception:  # pragma: no cover - reported when used
     _aedat = None
 try:
-    from expelliarmus import Wizard as _Wizard
-except Exception:  # pragma: no cover
-    _Wizard = None
-try:
     import h5py as _h5py  # noqa: F401  (preloaded for neuromap.io.hdf5's decoder side)
 except Exception:  # pragma: no cover
     _h5py = None
 
 #: Address-space cap for the decoder process (bytes).
 ADDRESS_SPACE_LIMIT = 16 * 2 ** 30
-#: Read buffer size handed to expelliarmus (its ``buff_size``). Measured, expelliarmus alone on
-#: 20 M-event files: 2.53-2.63 ms per million events with 1 << 16 against 2.64-2.81 with 1 << 20
-#: (DAT), 2.76-2.78 against 2.98-3.01 (EVT2); 4096, its default, 2.82-3.31. The reading benchmark
-#: gives the library alone the same setting.
-EXPELLIARMUS_BUFFER = 1 << 16
-#: How far ahead of expelliarmus' position the kernel is asked to read the file
-#: (``posix_fadvise(WILLNEED)``, page cache only), so that a file not in the cache is read from
-#: disk while the events before it are decoded instead of 1 MB at a time in between (measured on
-#: cold 20 M-event files under load: the decoder process blocked 0.47 / 0.60 ms per million
-#: events for DAT / EVT2 with it, 0.65 / 1.38 without).
-READ_AHEAD_BYTES = 32 << 20
-
-
-def _read_ahead(fd, offset: int) -> None:
-    if fd is None:
-        return
-    try:
-        os.posix_fadvise(fd, int(offset), READ_AHEAD_BYTES, os.POSIX_FADV_WILLNEED)
-    except (AttributeError, OSError):  # pragma: no cover - not on every platform
-        pass
-
-
 def zygote_main(ctl_fd: int, expected: str = "") -> None:
     """The zygote: a clean interpreter with numpy, the decoders and every module a worker runs
     imported, that forks one worker per request. A request is one byte plus a socket (and
@@ -84,7 +56,6 @@ def zygote_main(ctl_fd: int, expected: str = "") -> None:
     pid (8 bytes), or :data:`~neuromap.events.io._sandbox.STALE` when the reader sources on disk are
     not the ones the parent imported (``expected``, :data:`neuromap.events.io.CODE_FINGERPRINT`).
     Exits when the control socket closes (its parent is gone)."""
-    import select
     import signal
     import socket
     import struct
@@ -97,13 +68,7 @@ def zygote_main(ctl_fd: int, expected: str = "") -> None:
     _quiet()
     signal.signal(signal.SIGCHLD, signal.SIG_IGN)  # workers are reaped automatically
     ctl = socket.socket(fileno=ctl_fd)
-    forked = warm = False
     while True:
-        if forked and not warm and not select.select([ctl], [], [], 0.05)[0]:
-            # idle after the first fork: load the batch check's numba kernel, so that the workers
-            # forked from now on check their batches themselves (_batch_check) without the import
-            warm = True
-            _load_kernel()
         try:
             msg, fds, _, _ = socket.recv_fds(ctl, 16, 4)
         except (OSError, InterruptedError):
@@ -130,7 +95,6 @@ def zygote_main(ctl_fd: int, expected: str = "") -> None:
                 serve(Connection(fds[0]), fds[1] if len(fds) > 1 else None)
             finally:
                 os._exit(0)
-        forked = True
         for fd in fds:
             os.close(fd)
         try:
@@ -188,10 +152,7 @@ def serve(conn, shm_fd=None) -> None:
         filler = _Filler(slots, chunk) if slots is not None else None
         try:
             decoder = _DECODERS[kind]
-            extra = ({"stripes": tuple(int(v) for v in req["stripes"]),
-                      "check": tuple(int(v) for v in req["check"]) if req.get("check") else None}
-                     if req.get("stripes") else {})
-            items = (decoder(path, chunk, slots=slots, **extra) if getattr(decoder, "direct", False)
+            items = (decoder(path, chunk, slots=slots) if getattr(decoder, "direct", False)
                      else decoder(path, chunk))
             for item in _batched(items, chunk, keep_columns=slots is not None):
                 if isinstance(item, InSlot):
@@ -214,8 +175,6 @@ def serve(conn, shm_fd=None) -> None:
                     item = _to_events(*item)
                 if not isinstance(item, np.ndarray):
                     out.add(b"J", json.dumps(item).encode())
-                    if "stripe" in item:     # the parent waits for it before it turns to the next stripe
-                        out.flush()
                     continue
                 item = np.ascontiguousarray(item)
                 if slots is not None and SHM_MIN_BYTES <= item.nbytes <= SLOT_BYTES:
@@ -228,10 +187,7 @@ def serve(conn, shm_fd=None) -> None:
                     out.add(b"C", memoryview(item.view(np.uint8)))
             if filler is not None:
                 filler.flush()
-            # a striped read that had to leave its batch check to the parent says so: the parent
-            # then stops this worker instead of keeping it (later forks of the zygote have it)
-            out.add(b"J", b'{"end": true, "no_kernel": true}' if _NO_KERNEL else b'{"end": true}')
-            _NO_KERNEL.clear()
+            out.add(b"J", b'{"end": true}')
             out.flush()
         except (KeyboardInterrupt, SystemExit):
             return
@@ -337,8 +293,6 @@ class Slots:
             descr = {"names": list(dt.names), "formats": [dt[f].str for f in dt.names],
                      "offsets": [dt.fields[f][1] for f in dt.names], "itemsize": dt.itemsize}
             msg = {"slot": item.slot, "n": item.n, "struct": descr, "fields": list(item.names)}
-            if item.checked is not None:
-                msg["checked"] = list(item.checked)
         self.out.add(b"K", json.dumps(msg).encode())
         self.out.flush()
         self.sent(item.slot)
@@ -349,12 +303,10 @@ class InSlot:
     fields are ``names``, or ``columns`` (dtypes of t, x, y, p, one after the other, each ``cap``
     rows long: ``n`` when not given)."""
 
-    __slots__ = ("slot", "n", "dtype", "names", "columns", "cap", "checked")
+    __slots__ = ("slot", "n", "dtype", "names", "columns", "cap")
 
     def __init__(self, slot: int, n: int, dtype=None, names=None, columns=None, cap=None):
         self.slot, self.n, self.columns = int(slot), int(n), columns
-        #: (W, H, max_gap or 0) when the records passed :func:`~neuromap.events.io._lend.check_batch`
-        self.checked = None
         self.cap = None if cap is None else int(cap)
         self.dtype = None if dtype is None else np.dtype(dtype)
         self.names = None if names is None else tuple(names)
@@ -602,119 +554,6 @@ def _decode_aedat4(path: str, chunk: int, slots=None):
 _decode_aedat4.direct = True
 
 
-def _expelliarmus_reader(encoding: str):
-    """``(read function, record dtype)`` of expelliarmus' C decoder, so that it can decode straight
-    into a shared-memory slot (what ``Wizard.read_chunk`` does, minus its fresh array per chunk);
-    None when this expelliarmus does not look like 1.1 (then ``read_chunk`` is used)."""
-    try:
-        from expelliarmus.wizard.clib import c_read_fns, event_t
-
-        return c_read_fns[encoding], np.dtype(event_t)
-    except Exception:  # pragma: no cover - another expelliarmus layout
-        return None
-
-
-def _decode_prophesee(encoding: str):
-    def decode(path: str, chunk: int, slots=None, stripes=None, check=None):
-        if _Wizard is None:
-            raise RuntimeError("the 'expelliarmus' package is not installed (pip install expelliarmus)")
-        wizard = _Wizard(encoding=encoding, fpath=path, chunk_size=int(chunk), buff_size=EXPELLIARMUS_BUFFER)
-        # read_chunk() stops without a word when the C decoder reports an error
-        stopped = ValueError(f"the {encoding.upper()} decoder stopped before the end of the file "
-                             f"(unknown event type or damaged data)")
-        reader = _expelliarmus_reader(encoding) if slots is not None else None
-        if reader is None:
-            if stripes is not None:
-                raise RuntimeError("internal: striped decoding needs the shared-memory slots")
-            for arr in wizard.read_chunk():
-                yield Struct(arr, ("t", "x", "y", "p"))
-        else:   # Wizard.read_chunk's loop, decoding into the slots
-            import ctypes
-
-            read, rec = reader
-            if not {"t", "x", "y", "p"} <= set(rec.names or ()) or any(rec[f].kind not in "iu" for f in ("t", "x", "y", "p")):
-                raise RuntimeError(f"unexpected expelliarmus event record {rec}")
-            cargo = wizard.cargo
-            info = cargo.events_info
-            info.is_chunk, info.is_time_window = 1, 0
-            fpath = ctypes.c_char_p(bytes(str(wizard.fpath), "utf-8"))
-            cap = min(int(chunk), SLOT_BYTES // rec.itemsize)
-            try:
-                fd = os.open(path, os.O_RDONLY)
-            except OSError:
-                fd = None
-
-            def batches(limit=None):
-                """Decode from ``info.start_byte`` into the slots: ``limit`` events (None: to the end)."""
-                done = 0
-                while info.finished == 0 and (limit is None or done < limit):
-                    _read_ahead(fd, info.start_byte)
-                    slot = slots.take()
-                    info.dim = want = cap if limit is None else min(cap, limit - done)
-                    status = read(fpath, slots.view(slot, rec, want), ctypes.byref(cargo),
-                                  ctypes.c_size_t(wizard.buff_size))
-                    if info.dim <= 0 or status != 0 or info.dim > want:
-                        slots.give_back(slot)
-                        if status != 0 or not info.finished:
-                            raise stopped
-                        return
-                    done += info.dim
-                    yield InSlot(slot, info.dim, rec, ("t", "x", "y", "p"))
-
-            try:
-                if stripes is None:
-                    yield from batches()
-                else:
-                    from neuromap.events.io._striped import decode_stripes
-
-                    yield from decode_stripes(encoding, read, rec, cargo, fpath, fd, batches, *stripes,
-                                              check=_batch_check(slots, rec, check))
-            finally:
-                if fd is not None:
-                    os.close(fd)
-            return
-        if not wizard.cargo.events_info.finished:
-            raise stopped
-
-    decode.direct = True
-    return decode
-
-
-_NO_KERNEL: list = []     # [True]: the striped read being served has no batch check kernel
-
-
-def _load_kernel() -> None:
-    """Load the batch check's numba kernel (:func:`neuromap.events.io._lend.warm`), once."""
-    from neuromap.events.io import _lend
-
-    try:
-        _lend.warm()
-    except Exception:     # pragma: no cover - then the parent checks every batch
-        pass
-
-
-def _batch_check(slots, rec, check):
-    """A function that runs :func:`~neuromap.events.io._lend.check_batch` (W, H, max_gap =
-    ``check``) on an :class:`InSlot` of records laid out as EVENT_DTYPE, and notes that it passed;
-    None without ``check``, for another layout, or while this process has not loaded the check's
-    numba kernel (the zygote loads it once it is idle, :func:`zygote_main`, so later workers have
-    it from the fork; one forked before is not kept for reuse after such a read)."""
-    from neuromap.events.io._lend import check_batch, kernel_ready, lendable
-
-    if not check or not lendable(rec, ("t", "x", "y", "p")):
-        return None
-    if not kernel_ready():   # the parent checks the batches (a worker does not import numba mid-read)
-        _NO_KERNEL.append(True)
-        return None
-    W, H, gap = check
-
-    def run(item: "InSlot") -> None:
-        if check_batch(slots.view(item.slot, rec, item.n), W, H, gap):
-            item.checked = (W, H, gap)
-
-    return run
-
-
 def _selftest(kind: str):
     """Decoders that misbehave on purpose, so that the tests can check the sandbox itself."""
     def decode(path: str, chunk: int):
@@ -748,5 +587,4 @@ _DECODERS = {
     "selftest-panic": _selftest("panic"),
     "selftest-ok": _selftest("ok"),
     "aedat4": _decode_aedat4,
-    "dat": _decode_prophesee("dat"),
 }

@@ -1,9 +1,8 @@
-"""Prophesee recordings: ``.dat`` (CD events, 8 bytes each) and ``.raw`` (EVT 2.0 / EVT 3.0).
-DAT is decoded by ``expelliarmus`` in a sandboxed child process (see
-:mod:`neuromap.events.io._worker`); EVT 2.0 and EVT 3.0 by neuromap's numba kernels in this
-process (:mod:`neuromap.events.io._evt2_kernel`: expelliarmus' decoder restated, on two cores;
+"""Prophesee recordings: ``.dat`` (CD events, 8 bytes each) and ``.raw`` (EVT 2.0 / EVT 3.0),
+decoded by neuromap's numba kernels in this process (:mod:`neuromap.events.io._dat_kernel` and
+:mod:`neuromap.events.io._evt2_kernel`: expelliarmus' decoders restated, on two cores;
 :mod:`neuromap.events.io._evt3_kernel`: Prophesee's decoder as the ``evt3`` package restates it;
-each checked against that library on random word streams). (expelliarmus 1.1 misreads EVT 3.0 as a sensor writes it: it
+each checked against that library on random words). (expelliarmus 1.1 misreads EVT 3.0 as a sensor writes it: it
 counts a time-low overflow whenever EVT_TIME_LOW decreases, even right after a new
 EVT_TIME_HIGH, adding 4096 us at each such step; Prophesee's decoder reads the same test file
 right.)
@@ -14,7 +13,7 @@ sensor size (``% geometry WxH``, ``% format ...;height=H;width=W``, or DAT's ``%
 ``% Height``), else from the camera the header names (``% plugin_name hal_plugin_gen3_fx3``,
 ``% generation 4.1``: the table in :mod:`neuromap.events.io.cameras`), else from the events (with a
 warning). Before the decoder sees a file, the
-header must be complete (a header line without a newline makes expelliarmus 1.1 loop forever), a
+header must be complete (a header line without a newline made expelliarmus 1.1 loop forever), a
 DAT file must announce 8-byte CD events and hold whole events, and a RAW file whole words.
 
 Writing (through expelliarmus, then neuromap's own header with geometry and duration):
@@ -37,7 +36,7 @@ from pathlib import Path
 from neuromap.errors import UserError
 from neuromap.events import CELEX5_SENSOR, Recording
 from neuromap.events.io import Format, Source, register
-from neuromap.events.io import _evt2_kernel, _evt3_kernel, _sandbox, _striped, cameras
+from neuromap.events.io import _dat_kernel, _evt2_kernel, _evt3_kernel, cameras
 
 HEADER_LIMIT = 1 << 16
 _ENCODINGS = {"2.0": "evt2", "3.0": "evt3", "evt2": "evt2", "evt3": "evt3", "2": "evt2", "3": "evt3"}
@@ -158,22 +157,15 @@ def _open(path: Path, raw: bool) -> Source:
             geometry = cam[1]
             meta["sensor_note"] = f"{cam[0]}, named by the header"
     sensor = geometry or CELEX5_SENSOR
-    label = enc.upper() if raw else "DAT"
 
-    words = (nbody - 2) // 8 if enc == "dat" else nbody // 4     # EVT 2.0: an upper bound of the events
 
     def chunks(n: int):
-        if enc != "dat":     # neuromap's own kernels, in this process (_evt2_kernel, _evt3_kernel say why)
+        # neuromap's own kernels, in this process (_dat_kernel, _evt2_kernel, _evt3_kernel say why)
+        if enc == "dat":
+            yield from _dat_kernel.chunks(path, body + 2, n, lambda: src.sensor_size, max_gap)
+        else:
             kernel = _evt2_kernel if enc == "evt2" else _evt3_kernel
             yield from kernel.chunks(path, body, n, lambda: src.sensor_size)
-            return
-        size = _striped.stripe_events(n, words, path)
-        if size is None:
-            gen = _sandbox.stream(enc, path, n, source=str(path), label=label)
-        else:   # a large file: two decoders side by side
-            gen = _striped.striped(enc, path, n, size, source=str(path), label=label, wraps32=enc == "dat",
-                                   check=(*src.sensor_size, max_gap))
-        yield from (a for a in gen if not isinstance(a, dict))
 
     src = Source(fmt, path, sensor, chunks, sensor_from_file=geometry is not None,
                  duration_us=_stored(lines, "duration_us"), meta=meta,
