@@ -8,10 +8,9 @@ An event stream is a numpy structured array of dtype :data:`EVENT_DTYPE`::
     p : int8    polarity, 1 (ON) or 0 (OFF)
 
 aligned as a C struct: t at byte 0, x at 8, y at 10, p at 12, 16 bytes an event (3 of them
-padding). That is the layout of expelliarmus' ``event_t``, the records its C decoder writes for
-Prophesee DAT and EVT 2.0, so a batch it decodes into shared memory is handed on as an
-EVENT_DTYPE chunk without a copy (:mod:`neuromap.events.io._lend`; measured in
-``benchmarks/README.md``), and writing an 8-byte timestamp never straddles a cache line. The
+padding). That is the layout of expelliarmus' ``event_t``; neuromap's decoding kernels write a
+record as two 8-byte words (t; then x | y << 16 | p << 32), and an 8-byte timestamp never
+straddles a cache line. The
 padding bytes hold whatever the array's memory held: compare event arrays field by field
 (``np.array_equal``), not by their bytes.
 

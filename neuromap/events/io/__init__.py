@@ -13,21 +13,22 @@ hdf5        .h5 .hdf5 .hdf         h5py (sandboxed): ``events/   / h5py (plain  
 aedat4      .aedat4                numba kernels (neuromap's     / dv-processing   stream info
                                    own, LZ4 or none), ``aedat``
                                    (sandboxed: Zstandard, other)
-dat         .dat                   ``expelliarmus`` (sandboxed)  / expelliarmus    ``% Width/Height``
+dat         .dat                   numba kernel (neuromap's own, / expelliarmus    ``% Width/Height``
+                                   in process)
 raw         .raw  (EVT2, EVT3)     numba kernels (neuromap's     / expelliarmus    ``% geometry`` /
                                    own, in process)                (EVT2 only)     ``% format``
 ==========  =====================  ==============================================  ===========
 
 The extension picks the format and the file's own header confirms it (magic bytes, header lines,
 HDF5 layout); a file whose header says it is something else is refused with a message naming what
-it looks like. The native decoders (``aedat``, ``expelliarmus``, and HDF5 under h5py)
-abort the interpreter or loop forever on some damaged files, so they run in a disposable child
-process (:mod:`neuromap.events.io._sandbox`), which hands the events over in shared memory (HDF5
-and expelliarmus decode straight into it, and a full chunk of expelliarmus' records, which have
-EVENT_DTYPE's layout, is checked in place and yielded as it lies: :mod:`neuromap.events.io._lend`);
-numpy (npz), the CSV readers and neuromap's EVT 2.0, EVT 3.0 and AEDAT4 kernels
-(:mod:`neuromap.events.io._evt2_kernel`, :mod:`~neuromap.events.io._evt3_kernel`,
-:mod:`~neuromap.events.io._aedat4_kernel`) run in process. neuromap's own writers store
+it looks like. The native decoders (``aedat``, for Zstandard AEDAT4 and the files neuromap's
+kernel does not parse, and HDF5 under h5py) abort the interpreter or loop forever on some damaged
+files, so they run in a disposable child process (:mod:`neuromap.events.io._sandbox`), which hands
+the events over in shared memory (HDF5 decodes straight into it); numpy (npz), the CSV readers and
+neuromap's DAT, EVT 2.0, EVT 3.0 and AEDAT4 kernels (:mod:`neuromap.events.io._dat_kernel`,
+:mod:`~neuromap.events.io._evt2_kernel`, :mod:`~neuromap.events.io._evt3_kernel`,
+:mod:`~neuromap.events.io._aedat4_kernel`; their checked chunks: :mod:`neuromap.events.io._lend`)
+run in process. neuromap's own writers store
 the event count in the file (header line, stream attribute, CSV comment), so that a file cut at a
 record boundary is reported as truncated; for other files such a cut cannot be seen.
 
@@ -126,10 +127,9 @@ class Source:
     ``chunks(n)`` yields EVENT_DTYPE arrays in file order (any sizes), or tuples of four 1-D integer
     columns ``(t, x, y, p)`` (which may be views of a buffer the reader reuses once the next chunk
     is asked for: the registry packs them into EVENT_DTYPE and validates them in one pass), or
-    :class:`~neuromap.events.io._lend.Batch` objects (a decoder's records in EVENT_DTYPE's
-    layout in shared memory: a batch that fills one output chunk is checked in place and yielded
-    as it lies, no copy; any other is packed from its ``cols``); the registry validates, shifts
-    and re-batches them. ``quick()`` may return a dict with ``n_events``, ``t_first`` and
+    :class:`~neuromap.events.io._lend.Batch` objects (a chunk the reader checked while decoding
+    it: one that fills one output chunk is yielded as it is once its ends are checked, no copy;
+    any other is packed from its ``cols``); the registry validates, shifts and re-batches them. ``quick()`` may return a dict with ``n_events``, ``t_first`` and
     ``t_last`` read cheaply (headers, dataset shapes, first/last element), and ``xy_first``,
     ``xy_last`` where it reads those (checked against the sensor); None means "stream it".
     ``close()`` releases what ``open`` acquired (a decoder process, a file handle).
@@ -470,11 +470,11 @@ class EventStream:
                             self.meta["t_origin_us"] = shift
                             if self.duration_us is not None:
                                 self.duration_us -= shift
-                    if (batch is not None and batch.can_lend and cur is None and not pending and size == n
+                    if (batch is not None and cur is None and not pending and size == n
                             and check_in_place(batch.rows, shift, last_t, W, H, src.max_gap_us, MAX_SPAN_US,
                                                checked=batch.checked)):
-                        # the decoder's records are EVENT_DTYPE's layout and fill one chunk: checked
-                        # in place and handed on as they lie in shared memory (no copy)
+                        # a reader's own checked chunk, of one chunk's size: its ends checked and
+                        # handed on as it is (no copy)
                         out = batch.lend()
                         batch = cols = raw = None
                         if shift:

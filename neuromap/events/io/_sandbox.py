@@ -14,10 +14,9 @@ Why: on damaged files these libraries can abort the interpreter or loop forever 
   ``NEUROMAP_DECODER_TIMEOUT_S``); a decoder that makes no progress for that long is killed and the
   file reported as damaged.
 
-Use :func:`stream`: it yields header dicts, EVENT_DTYPE arrays, ``(t, x, y, p)`` column tuples
+Use :func:`stream`: it yields header dicts, EVENT_DTYPE arrays and ``(t, x, y, p)`` column tuples
 (views of a shared-memory slot, valid until the next item is asked for: the registry packs and
-validates them at once) and :class:`Batch` objects (records laid out as EVENT_DTYPE in a slot,
-which the registry may hand on without a copy), and raises UserError."""
+validates them at once), and raises UserError."""
 from __future__ import annotations
 
 import atexit
@@ -38,7 +37,6 @@ import numpy as np
 
 from neuromap.errors import UserError
 from neuromap.events import EVENT_DTYPE, clone_events
-from neuromap.events.io._lend import Batch, lendable
 
 TIMEOUT_S = float(os.environ.get("NEUROMAP_DECODER_TIMEOUT_S", "120"))
 #: How long the zygote may take to start (seconds).
@@ -46,12 +44,9 @@ ZYGOTE_START_TIMEOUT_S = 120.0
 #: Idle workers kept for reuse.
 MAX_IDLE = 2
 #: Shared-memory transfer: four slots of this many bytes (1,048,576 EVENT_DTYPE events each), so
-#: that the worker decodes into one while the parent checks another, and the consumer may hold
-#: up to :data:`MAX_LENT` more (chunks handed on without a copy, :class:`Batch`).
+#: that the worker decodes into some while the parent packs another.
 SLOT_BYTES = 16 << 20
 N_SLOTS = 4
-#: Slots a consumer may hold at once as its chunks; the other two keep the decoder going.
-MAX_LENT = N_SLOTS - 2
 #: The zygote's answer when its reader sources are not the ones this process imported.
 STALE = b"STALE!!!"
 
@@ -156,17 +151,7 @@ class _Worker:
                     raise UserError("cannot start a decoder process (the decoder zygote does not answer; "
                                     "are aedat and h5py importable?)") from None
         self.owner = os.getpid()
-        #: slots handed on as chunks (:class:`Batch`): slot -> weak reference to the array all its
-        #: views hang from; acknowledged to the worker once that array is gone
-        self.lent: dict = {}
         started += 1
-
-    def reclaim(self) -> None:
-        """Give the worker back the lent slots whose chunks nobody holds any more."""
-        for slot, ref in list(self.lent.items()):
-            if ref() is None:
-                del self.lent[slot]
-                self.conn.send_bytes(b"A" + bytes([slot]))
 
     def alive(self) -> bool:
         if self.owner != os.getpid():
@@ -195,36 +180,26 @@ class _Worker:
 
 
 def _acquire() -> _Worker:
-    """An idle worker with no slot lent out, else a new one (a worker whose chunks a consumer
-    still holds could lend fewer: its slots come back as those chunks go)."""
+    """An idle worker, else a new one."""
     with _lock:
         for w in list(_idle):
-            try:
-                if not w.alive():
-                    raise OSError
-                w.reclaim()
-            except (OSError, EOFError):
+            if not w.alive():
                 _idle.remove(w)
                 w.kill()
-        for w in reversed(_idle):
-            if not w.lent:
-                _idle.remove(w)
-                return w
+        if _idle:
+            return _idle.pop()
         return _Worker()
 
 
 def _release(w: _Worker) -> None:
-    """Keep ``w`` for reuse (at most :data:`MAX_IDLE` idle workers, those with no slot lent out
-    first), else stop it (chunks it lent stay valid: their memory lives as long as they do)."""
+    """Keep ``w`` for reuse (at most :data:`MAX_IDLE` idle workers), else stop it."""
     with _lock:
         if not w.alive():
             w.kill()
             return
         _idle.append(w)
         while len(_idle) > MAX_IDLE:
-            old = ([x for x in _idle if x.lent] or _idle)[0]
-            _idle.remove(old)
-            old.kill()
+            _idle.pop(0).kill()
 
 
 @atexit.register
@@ -255,26 +230,22 @@ def _records(buf: bytes):
         pos += size
 
 
-def _give_back(w: _Worker, slot: Optional[int], source, label: str) -> None:
-    """Acknowledge ``slot`` to worker ``w`` (None: its lent slots whose chunks are gone)."""
+def _give_back(w: _Worker, slot: int, source, label: str) -> None:
+    """Acknowledge ``slot`` to worker ``w``: it may decode into it again."""
     try:
-        if slot is None:
-            w.reclaim()
-        else:
-            w.conn.send_bytes(b"A" + bytes([slot]))
+        w.conn.send_bytes(b"A" + bytes([slot]))
     except (OSError, EOFError):
         raise UserError(f"{source}: the {label} decoder crashed on this file; the file is "
                         f"damaged or not a valid {label} file") from None
 
 
 def stream(kind: str, path, chunk_events: int, *, source: str,
-           label: str) -> Iterator[Union[dict, np.ndarray, tuple, Batch]]:
+           label: str) -> Iterator[Union[dict, np.ndarray, tuple]]:
     """Decode ``path`` with decoder ``kind`` in a worker; yield header dicts and event arrays.
 
     Raises UserError naming ``source`` when the decoder reports an error, crashes or stalls. A
     worker whose reply was read to its end is reused; closing the generator before that kills it
-    (it may be blocked writing to the socket, or wait for slots never acknowledged); chunks it lent
-    stay valid (their memory lives as long as they do)."""
+    (it may be blocked writing to the socket, or wait for slots never acknowledged)."""
     w = _acquire()
     _request(w, {"kind": kind, "path": str(path), "chunk": int(chunk_events)}, source, label)
     yield from _replies(w, source, label)
@@ -288,12 +259,11 @@ def _request(w: _Worker, req: dict, source, label: str) -> None:
         raise UserError(f"{source}: the {label} decoder process could not be reached") from None
 
 
-def _replies(w: _Worker, source, label: str) -> Iterator[Union[dict, np.ndarray, tuple, Batch]]:
+def _replies(w: _Worker, source, label: str) -> Iterator[Union[dict, np.ndarray, tuple]]:
     """The replies of ``w`` to its request, to their end (:func:`stream`)."""
     done = False
     try:
         while not done:
-            _give_back(w, None, source, label)
             if not w.conn.poll(TIMEOUT_S):
                 raise UserError(f"{source}: the {label} decoder made no progress for {TIMEOUT_S:g} s "
                                 f"(the file is probably damaged)")
@@ -314,12 +284,6 @@ def _replies(w: _Worker, source, label: str) -> Iterator[Union[dict, np.ndarray,
                             st = np.dtype(msg["struct"])
                             if count * st.itemsize > SLOT_BYTES or len(msg["fields"]) != 4:
                                 raise ValueError("bad shared-memory struct record")
-                            if lendable(st, msg["fields"]):
-                                base = np.frombuffer(w.shm, dtype=np.uint8, count=count * st.itemsize,
-                                                     offset=slot * SLOT_BYTES)
-                                batch = Batch(base, st, msg["fields"])
-                                items.append((batch, slot))
-                                continue
                             rows = np.frombuffer(w.shm, dtype=st, count=count, offset=slot * SLOT_BYTES)
                             cols = [rows[f] for f in msg["fields"]]
                             if any(c.dtype.kind not in "iub" for c in cols):
@@ -357,18 +321,6 @@ def _replies(w: _Worker, source, label: str) -> Iterator[Union[dict, np.ndarray,
             except ValueError as exc:
                 raise UserError(f"{source}: internal: unreadable message from the decoder ({exc})") from None
             for item in items:
-                if isinstance(item, tuple) and len(item) == 2 and isinstance(item[0], Batch):
-                    batch, slot = item      # (the Batch's drop() lets go of the slot, not this tuple)
-                    _give_back(w, None, source, label)
-                    batch.can_lend = len(w.lent) < MAX_LENT
-                    yield batch         # cols valid until the consumer asks for the next item
-                    ref = batch.drop()
-                    del batch
-                    if ref is not None:
-                        w.lent[slot] = ref
-                    else:
-                        _give_back(w, slot, source, label)
-                    continue
                 if isinstance(item, tuple) and len(item) == 2 and isinstance(item[0], tuple):
                     cols, slot = item
                     yield cols          # valid until the consumer asks for the next item

@@ -16,13 +16,10 @@ program (its ``__main__``) is re-imported.
 
 Protocol (see :func:`serve`): the parent sends a JSON request; the worker answers with records:
 ``b"K"`` (the decoder's own records or four columns, as it produced them, in a shared-memory slot:
-the parent packs them into EVENT_DTYPE and validates them in one pass straight out of the slot, or,
-for records that already have EVENT_DTYPE's layout, checks them in place and lends the slot itself
-as the chunk, acknowledging it only once that chunk is gone, while the worker decodes the next
-batch into another slot; HDF5
-writes straight into the slot, aedat's records are copied in, each batch to its
-place in the slot, never joined first), ``b"S"`` (EVENT_DTYPE
-events in a slot),
+the parent packs them into EVENT_DTYPE and validates them in one pass straight out of the slot,
+then acknowledges it, while the worker decodes the next batch into another slot; HDF5 writes
+straight into the slot, aedat's records are copied in, each batch to its place in the slot, never
+joined first), ``b"S"`` (EVENT_DTYPE events in a slot),
 ``b"C"`` + raw EVENT_DTYPE bytes, or ``b"J"`` + json
 (a header dict, then ``{"end": true}`` or ``{"error": "..."}``), then waits for the next request.
 """
