@@ -1085,6 +1085,20 @@ def _native(tmp_path, enc: str, ev: np.ndarray, name: str, sensor=SENSOR) -> "Pa
     return out
 
 
+def _expelliarmus(p, enc: str) -> np.ndarray:
+    """expelliarmus' events of the Prophesee file ``p`` (``enc`` "dat" or "evt2") as EVENT_DTYPE."""
+    from expelliarmus import Wizard
+
+    parts = list(Wizard(encoding=enc, fpath=p, chunk_size=1 << 16).read_chunk())
+    out = np.zeros(sum(len(a) for a in parts), EVENT_DTYPE)
+    k = 0
+    for a in parts:
+        for f in "txyp":
+            out[f][k:k + len(a)] = a[f]
+        k += len(a)
+    return out
+
+
 def _records(ev: np.ndarray) -> np.ndarray:
     out = np.zeros(ev.size, np.dtype([("t", "<i8"), ("x", "<i2"), ("y", "<i2"), ("p", "u1")], align=True))
     for f in "txyp":

@@ -7,13 +7,11 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from expelliarmus import Wizard
-
 from neuromap.errors import UserError
 from neuromap.events import EVENT_DTYPE
 from neuromap.events import io
 from neuromap.events.io import _dat_kernel as K
-from test_io import _mutants, _outcome, _same
+from test_io import _expelliarmus, _mutants, _outcome, _same
 
 SENSOR = (64, 48)
 HEADER = b"% Version 2\n% Width 64\n% Height 48\n"
@@ -26,14 +24,7 @@ def _file(tmp_path, words: np.ndarray, name="w.dat"):
 
 
 def _library(p) -> np.ndarray:
-    parts = list(Wizard(encoding="dat", fpath=p, chunk_size=1 << 16).read_chunk())
-    out = np.zeros(sum(len(a) for a in parts), EVENT_DTYPE)
-    k = 0
-    for a in parts:
-        for f in "txyp":
-            out[f][k:k + len(a)] = a[f]
-        k += len(a)
-    return out
+    return _expelliarmus(p, "dat")
 
 
 def _words(t, x, y, p) -> np.ndarray:

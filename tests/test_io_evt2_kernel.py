@@ -10,13 +10,10 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from expelliarmus import Wizard
-
 from neuromap.errors import UserError
-from neuromap.events import EVENT_DTYPE
 from neuromap.events import io
 from neuromap.events.io import _evt2_kernel, _lend, prophesee
-from test_io import _events, _mutants, _outcome, _write
+from test_io import _events, _expelliarmus, _mutants, _outcome, _write
 
 SENSOR = (64, 48)
 HEADER = b"% evt 2.0\n% geometry 2048x2048\n% end\n"
@@ -28,14 +25,7 @@ def _library(tmp_path, words: np.ndarray) -> np.ndarray:
     line without newline (neuromap refuses such files before decoding them)."""
     p = tmp_path / "lib.raw"
     p.write_bytes(HEADER + np.asarray([0xA0000000, *np.asarray(words).tolist()], "<u4").tobytes())
-    parts = list(Wizard(encoding="evt2", fpath=p, chunk_size=1 << 16).read_chunk())
-    out = np.zeros(sum(len(a) for a in parts), EVENT_DTYPE)
-    k = 0
-    for a in parts:
-        for f in "txyp":
-            out[f][k:k + len(a)] = a[f]
-        k += len(a)
-    return out
+    return _expelliarmus(p, "evt2")
 
 
 def _same(a, b) -> None:
