@@ -59,6 +59,7 @@ from pathlib import Path
 
 import numpy as np
 
+from neuromap.csv_io import read_csv
 from neuromap.errors import UserError
 
 #: Files without which a directory has no activity counters.
@@ -338,7 +339,7 @@ def _load_spikes(path: Path, n_frames: int, n_neurons: int) -> np.ndarray:
     import pandas as pd
 
     try:
-        df = pd.read_csv(path)
+        df = read_csv(path)
     except pd.errors.EmptyDataError:
         return out
     except (ValueError, UnicodeDecodeError) as exc:

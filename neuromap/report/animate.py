@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from neuromap.csv_io import read_csv
 from neuromap.config import window_us
 from neuromap.errors import UserError
 
@@ -58,8 +59,6 @@ class RunData:
 
 def load_run(run_dir) -> RunData:
     """Everything the animation needs from a run directory, checked (a UserError names what lacks)."""
-    import pandas as pd
-
     d = Path(run_dir)
     if not d.is_dir():
         raise UserError(f"{d}: run directory not found")
@@ -74,8 +73,8 @@ def load_run(run_dir) -> RunData:
             flat = np.asarray(z["s"], dtype=bool)
         with np.load(d / "traces.npz") as z:
             v = np.asarray(z["v"], dtype=float)
-        sp = pd.read_csv(d / "spikes.csv")
-        st = pd.read_csv(d / "student.csv")
+        sp = read_csv(d / "spikes.csv")
+        st = read_csv(d / "student.csv")
     except (KeyError, ValueError, OSError) as exc:
         raise UserError(f"{d}: unreadable run directory ({type(exc).__name__}: {exc})") from None
     T, n_in = flat.shape

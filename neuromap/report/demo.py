@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from neuromap.csv_io import read_csv
 from neuromap.config import window_us
 from neuromap.machine import usable_cores
 from neuromap.report import figures
@@ -241,7 +242,7 @@ def _population_imitation(rep, out_dir) -> None:
                  "`reports/population/`).")
         return
     summ = json.loads((d / "summary.json").read_text())
-    rows = pd.read_csv(d / "robots.csv")
+    rows = read_csv(d / "robots.csv")
     done = "" if summ.get("complete") else (f" (INCOMPLETE: {summ['robots']} of the {summ.get('planned')} planned "
                                             f"robots ran)")
     rep.text(f"""{summ['robots']} random robots{done} drawn from `models/robots/population.toml` (seeds

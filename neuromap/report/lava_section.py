@@ -8,13 +8,15 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from neuromap.csv_io import read_csv
+
 
 def _json(path) -> dict:
     return json.loads(Path(path).read_text(encoding="utf-8"))
 
 
 def _spikes(run_dir) -> list:
-    df = pd.read_csv(Path(run_dir) / "spikes.csv")
+    df = read_csv(Path(run_dir) / "spikes.csv")
     return df[["step", "neuron"]].values.tolist()
 
 

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from neuromap.csv_io import read_csv, to_numbers
 from neuromap.errors import UserError
 from neuromap.events import EVENT_DTYPE
 from neuromap.events.io import to_events
@@ -32,7 +33,7 @@ FIELDS = EVENT_DTYPE.names
 
 def _reader(path: Path, n: int, fields: int, dtype=None):
     try:
-        return pd.read_csv(path, comment="#", skipinitialspace=True, chunksize=n, encoding="utf-8",
+        return read_csv(path, comment="#", skipinitialspace=True, chunksize=n, encoding="utf-8",
                            engine="c", low_memory=False, index_col=False, dtype=dtype,
                            usecols=range(fields) if fields > 0 else None)
     except pd.errors.EmptyDataError:
@@ -119,7 +120,7 @@ def _columns(path: Path, df, row: int, text_at=None) -> list:
     for c in FIELDS:
         col = df[c]
         if col.dtype.kind not in "biuf":
-            num = pd.to_numeric(col, errors="coerce")
+            num = pd.Series(to_numbers(col.to_numpy()), index=col.index)
             bad = num.isna().to_numpy()
             if bad.any():
                 i = int(np.argmax(bad))
