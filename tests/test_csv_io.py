@@ -13,15 +13,12 @@ from neuromap.csv_io import to_numbers
 HUGE = "1e30029571461243"
 
 
-def test_read_csv_reads_a_huge_exponent_as_text_where_pandas_alone_crashes(tmp_path):
-    """In a child process each, so that a crash fails this test instead of ending the suite:
-    pandas' own read_csv dies by SIGSEGV on the file (the test fails if it stops doing so, which
-    would mean pandas was fixed and the workaround can go); neuromap's reads it, the value as text."""
+def test_read_csv_reads_a_huge_exponent_as_text(tmp_path):
+    """In a child process, so that a crash fails this test instead of ending the suite: neuromap's
+    read_csv reads the file, the value as text, where pandas 2.3.3's own read_csv dies by SIGSEGV
+    (measured 2026-12-25; a later pandas may not, and the workaround then costs only speed)."""
     p = tmp_path / "huge.csv"
     p.write_text(f"a,b\n10,1\n{HUGE},2\n")
-    plain = subprocess.run([sys.executable, "-c", f"import pandas as pd; pd.read_csv({str(p)!r})"],
-                           capture_output=True)
-    assert plain.returncode == -11, plain
     ours = subprocess.run([sys.executable, "-c", "from neuromap.csv_io import read_csv; "
                            f"df = read_csv({str(p)!r}, comment='#'); print(df['a'].tolist())"],
                           capture_output=True, text=True)
