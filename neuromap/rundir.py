@@ -332,7 +332,9 @@ def _load_npz(path: Path, names: tuple) -> dict:
         _bad(path, f"not a readable .npz file ({type(exc).__name__})")
 
 
-def _load_spikes(path: Path, n_frames: int, n_neurons: int) -> np.ndarray:
+def load_spikes(path: Path, n_frames: int, n_neurons: int) -> np.ndarray:
+    """The (n_frames, n_neurons) bool spikes of a run's ``spikes.csv``, checked: a UserError names
+    the file where a step or a neuron is not an integer in range."""
     out = np.zeros((n_frames, n_neurons), dtype=bool)
     if not path.is_file():
         _bad(path.parent, "run directory without counters (no spikes.csv)")
@@ -435,7 +437,7 @@ def read_run_dir(run_dir: str | Path) -> RunDir:
             _bad(isp, "input spikes disagree with activity.npz i10_lit_per_frame")
         isp_file = isp
 
-    spikes = _load_spikes(run_dir / "spikes.csv", n_frames, n_neurons)
+    spikes = load_spikes(run_dir / "spikes.csv", n_frames, n_neurons)
     net_act = None
     nap = run_dir / NETWORK_ACTIVITY_FILE
     if phase == "test" and nap.is_file():

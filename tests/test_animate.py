@@ -100,3 +100,16 @@ def test_bad_input(run_dir, tmp_path, args, fragment, capsys):
 def test_help():
     res = subprocess.run([sys.executable, "-m", "neuromap", "animate", "--help"], capture_output=True, text=True)
     assert res.returncode == 0 and "--out" in res.stdout and ".mp4" in res.stdout
+
+
+@pytest.mark.parametrize("row", ["abc,0.0,1", "1e30029571461243,0.0,1", "3,0.12,x"])
+def test_damaged_spikes_csv_is_one_error_line(run_dir, tmp_path, capsys, row):
+    """A run directory whose spikes.csv holds text where a step or a neuron number belongs (one
+    with an exponent pandas' own parser crashes on, too): one error line, exit 2, nothing written."""
+    d = tmp_path / "run"
+    shutil.copytree(run_dir, d)
+    (d / "spikes.csv").write_text(f"step,time_s,neuron\n{row}\n")
+    rc, err = _cli(capsys, "animate", d, "--out", tmp_path / "a.gif")
+    assert rc == 2, err
+    assert len(err) == 1 and err[0].startswith("error:") and "spikes.csv" in err[0], err
+    assert not (tmp_path / "a.gif").exists()

@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from neuromap.csv_io import read_csv
+from neuromap.rundir import load_spikes
 from neuromap.config import window_us
 from neuromap.errors import UserError
 
@@ -73,7 +74,6 @@ def load_run(run_dir) -> RunData:
             flat = np.asarray(z["s"], dtype=bool)
         with np.load(d / "traces.npz") as z:
             v = np.asarray(z["v"], dtype=float)
-        sp = read_csv(d / "spikes.csv")
         st = read_csv(d / "student.csv")
     except (KeyError, ValueError, OSError) as exc:
         raise UserError(f"{d}: unreadable run directory ({type(exc).__name__}: {exc})") from None
@@ -81,9 +81,7 @@ def load_run(run_dir) -> RunData:
     side = int(round(np.sqrt(n_in)))
     if side * side != n_in or v.shape[0] != T or v.shape[1] != 6:
         raise UserError(f"{d}: input_spikes.npz ({flat.shape}) and traces.npz ({v.shape}) do not match")
-    spikes = np.zeros((T, 6), bool)
-    ok = (sp["step"] >= 0) & (sp["step"] < T) & sp["neuron"].between(1, 6)
-    spikes[sp["step"][ok].to_numpy(np.int64), sp["neuron"][ok].to_numpy(np.int64) - 1] = True   # (none: empty)
+    spikes = load_spikes(d / "spikes.csv", T, 6)     # (checked: integers, steps and neurons in range)
     hips = [f"hip_{k}" for k in range(1, 7)]
     lifts = [f"lift_{k}" for k in range(1, 7)]
     if not set(["time_s", *hips, *lifts]) <= set(st.columns):
