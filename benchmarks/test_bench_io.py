@@ -167,11 +167,10 @@ def _drop_cache(p: Path) -> None:
     (pages dropped here each time) 78-103 ms. Without it the reader that went first in a round
     paid the host's disk and the other its cache, so a cold ratio told which went first. With it
     both cold reads come out of the virtual disk with the host's cache in the same state."""
+    _read_file(p)
     fd = os.open(p, os.O_RDONLY)
     try:
-        os.fsync(fd)
-        while os.read(fd, 8 << 20):
-            pass
+        os.fsync(fd)      # (dirty pages are not dropped)
         os.posix_fadvise(fd, 0, 0, os.POSIX_FADV_DONTNEED)
     finally:
         os.close(fd)

@@ -1107,7 +1107,7 @@ def _records(ev: np.ndarray) -> np.ndarray:
 
 
 @pytest.mark.parametrize("enc,ext", (("dat", ".dat"), ("evt2", ".raw")))
-def test_lent_chunks_are_refused_as_the_packed_ones_are(tmp_path, monkeypatch, enc, ext):
+def test_kernel_checked_chunks_are_refused_as_the_packed_ones_are(tmp_path, monkeypatch, enc, ext):
     """A full batch that fails the kernel's check (DAT, EVT2: neuromap's own decoders) goes down
     the packing path, which names the event: the same messages with and without the check."""
     ev = _records(_events(4000, t_max=1_000_000))

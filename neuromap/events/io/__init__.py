@@ -475,7 +475,7 @@ class EventStream:
                                                checked=batch.checked)):
                         # a reader's own checked chunk, of one chunk's size: its ends checked and
                         # handed on as it is (no copy)
-                        out = batch.lend()
+                        out = batch.rows
                         batch = cols = raw = None
                         if shift:
                             out["t"] -= shift

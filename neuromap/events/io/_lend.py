@@ -19,7 +19,7 @@ from neuromap.events import EVENT_DTYPE
 class Batch:
     """A full EVENT_DTYPE chunk of a reader's own that it checked while decoding it against
     ``checked`` = (W, H, max_gap or 0): ``rows`` (the records) and ``cols`` (their t, x, y, p
-    fields); :meth:`lend` gives the chunk itself to the consumer."""
+    fields); the registry hands ``rows`` itself to the consumer."""
 
     __slots__ = ("cols", "rows", "checked")
 
@@ -27,9 +27,6 @@ class Batch:
         self.rows = rows
         self.cols = tuple(rows[f] for f in EVENT_DTYPE.names)
         self.checked = checked
-
-    def lend(self) -> np.ndarray:
-        return self.rows
 
 
 def checked_batch(rows: np.ndarray, W: int, H: int, max_gap=None) -> Batch:

@@ -158,7 +158,6 @@ def _open(path: Path, raw: bool) -> Source:
             meta["sensor_note"] = f"{cam[0]}, named by the header"
     sensor = geometry or CELEX5_SENSOR
 
-
     def chunks(n: int):
         # neuromap's own kernels, in this process (_dat_kernel, _evt2_kernel, _evt3_kernel say why)
         if enc == "dat":
